@@ -1,0 +1,186 @@
+"""Flat layouts shared by Python and the compiled model.
+
+The compiled model sees parameters as one float64 vector and the plant state
+as one float64 vector. The index constants here are module globals, which
+numba freezes into the compiled code.
+
+State vector (``n`` muscles, ``ns`` spools: 1 for the ORV, ``n`` for the MVS)::
+
+    [q, q_dot,                 arm angle (rad) and rate, or load contraction (m)
+     m_1 .. m_n,               muscle fluid volume at zero pressure (m^3)
+     s_1 .. s_ns,              spool positions (m)
+     sdot_1 .. sdot_ns,        spool velocities (m/s)
+     h_1 .. h_ns,              Dahl hysteresis states (-1 .. 1)
+     V_gas, w_pump, I_motor]   accumulator gas volume, pump speed, motor current
+
+Quadratures (metrics and conservation ledgers) live in a separate vector,
+integrated alongside by the same solver, because they never feed back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import SystemParams
+
+# --- parameter vector indices ------------------------------------------------
+P_N_UNITS = 0
+P_VALVE_TYPE = 1  # 0 = ORV, 1 = MVS
+P_L0 = 2
+P_R0 = 3
+P_A = 4  # Tondu a = 3 / tan^2(alpha0)
+P_B = 5  # Tondu b = 1 / sin^2(alpha0)
+P_K = 6  # bulk modulus
+P_EPS_MIN = 7
+P_EPS_MAX = 8
+P_CV = 9
+P_XMAX = 10  # port width = rated stroke
+P_KV = 11  # % stroke per volt
+P_WV = 12
+P_DV = 13
+P_FHS = 14
+P_HYST_TRAVEL = 15  # m
+P_DP_TR = 16
+P_XF_RULE = 17  # 0 none, 1 max, 2 min
+P_INERTIA = 18
+P_DAMPING = 19
+P_GRAV_AMP = 20
+P_XB0 = 21
+P_LEVER = 22
+P_PLANT = 23  # 0 arm, 1 hanging load
+P_PSI = 24
+P_VSI = 25
+P_PATM = 26
+P_GAS_ABS = 27  # 1 absolute, 0 gauge
+P_LM = 28
+P_RM = 29
+P_KB = 30
+P_KM = 31
+P_VMOTOR = 32
+P_JP = 33
+P_DP = 34
+P_RELIEF_CRACK = 35
+P_RELIEF_GAIN = 36
+P_SUPPLY = 37  # 0 pump, 1 regulated
+P_REG_GAIN = 38
+P_REG_PRESSURE = 39
+P_SPOOL_MODE = 40  # 0 second-order dynamics, 1 prescribed velocity
+P_S_MIN = 41
+P_S_MAX = 42
+N_PARAMS = 43
+
+VALVE_ORV = 0
+VALVE_MVS = 1
+RULE_NONE = 0
+RULE_MAX = 1
+RULE_MIN = 2
+PLANT_ARM = 0
+PLANT_HANGING = 1
+SUPPLY_PUMP = 0
+SUPPLY_REGULATED = 1
+SPOOL_DYNAMIC = 0
+SPOOL_PRESCRIBED = 1
+
+# --- quadrature vector indices ------------------------------------------------
+QD_WORK = 0  # W_bundle = int F_bundle x_b' dt (J)
+QD_E_IN = 1  # spec's E_in = int P_s sum_i V_i' dt (J)
+QD_E_SUPPLY = 2  # int P_s Q_from_supply dt (J): hydraulic energy drawn from the supply
+QD_V_SUPPLY = 3  # fluid out of the supply gallery into ports (m^3)
+QD_V_VENT = 4  # fluid vented to the reservoir through ports (m^3)
+QD_V_PUMP = 5  # fluid pumped / regulated into the accumulator (m^3)
+QD_V_RELIEF = 6  # fluid returned by the relief valve (m^3)
+QD_E_DAMP = 7  # energy dissipated by arm damping (J)
+N_QUAD = 8
+
+
+def state_size(n_units: int, n_spools: int) -> int:
+    return 2 + n_units + 3 * n_spools + 3
+
+
+def state_slices(n_units: int, n_spools: int) -> dict[str, slice | int]:
+    """Named positions in the state vector (for Python-side readers)."""
+    m0 = 2
+    s0 = m0 + n_units
+    v0 = s0 + n_spools
+    h0 = v0 + n_spools
+    g0 = h0 + n_spools
+    return {
+        "angle": 0,
+        "rate": 1,
+        "fluid_volume": slice(m0, s0),
+        "spool": slice(s0, v0),
+        "spool_velocity": slice(v0, h0),
+        "hysteresis": slice(h0, g0),
+        "gas_volume": g0,
+        "pump_speed": g0 + 1,
+        "motor_current": g0 + 2,
+    }
+
+
+def spool_limits(params: SystemParams) -> tuple[float, float]:
+    w = params.valve.rated_stroke_m
+    if params.valve_type == "orv":
+        return -w, (2 * params.n_units - 1) * w
+    return -w, w
+
+
+def input_limits(params: SystemParams) -> tuple[float, float]:
+    """Valve input range in volts (spec 3.3 / 3.4)."""
+    if params.valve_type == "orv":
+        return -10.0, 10.0 * (2 * params.n_units - 1)
+    return -10.0, 10.0
+
+
+def pack_params(params: SystemParams, spool_mode: int = SPOOL_DYNAMIC) -> np.ndarray:
+    """Validated dataclasses -> the flat vector the compiled model reads."""
+    params.validate()
+    mu, va, arm, pw = params.muscle, params.valve, params.arm, params.power
+    p = np.zeros(N_PARAMS)
+    p[P_N_UNITS] = params.n_units
+    p[P_VALVE_TYPE] = VALVE_ORV if params.valve_type == "orv" else VALVE_MVS
+    p[P_L0] = mu.rest_length_m
+    p[P_R0] = mu.rest_radius_m
+    p[P_A] = mu.a
+    p[P_B] = mu.b
+    p[P_K] = mu.bulk_modulus_pa
+    p[P_EPS_MIN] = mu.min_contraction_strain
+    p[P_EPS_MAX] = mu.max_contraction_strain
+    p[P_CV] = va.flow_coefficient
+    p[P_XMAX] = va.rated_stroke_m
+    p[P_KV] = va.gain_pct_stroke_per_volt
+    p[P_WV] = va.natural_frequency_rad_s
+    p[P_DV] = va.damping_ratio
+    p[P_FHS] = va.hysteresis_fraction
+    p[P_HYST_TRAVEL] = va.hysteresis_travel_fraction * va.rated_stroke_m
+    p[P_DP_TR] = va.transition_pressure_pa
+    p[P_XF_RULE] = {"none": RULE_NONE, "max": RULE_MAX, "min": RULE_MIN}[va.crossflow_rule]
+    p[P_INERTIA] = arm.inertia_kgm2
+    p[P_DAMPING] = arm.damping_nms_per_rad
+    p[P_GRAV_AMP] = arm.gravity_torque_nm
+    p[P_XB0] = arm.bundle_offset_m
+    p[P_LEVER] = arm.lever_m
+    p[P_PLANT] = PLANT_ARM if arm.plant == "arm" else PLANT_HANGING
+    p[P_PSI] = pw.precharge_pressure_pa
+    p[P_VSI] = pw.initial_gas_volume_m3
+    p[P_PATM] = pw.atmospheric_pressure_pa
+    p[P_GAS_ABS] = 1.0 if pw.gas_law == "absolute" else 0.0
+    p[P_LM] = pw.motor_inductance_h
+    p[P_RM] = pw.motor_resistance_ohm
+    p[P_KB] = pw.motor_back_emf_v_s_per_rad
+    p[P_KM] = pw.motor_torque_nm_per_a
+    p[P_VMOTOR] = pw.motor_voltage_v
+    p[P_JP] = pw.pump_inertia_kgm2
+    p[P_DP] = pw.pump_displacement_m3_per_rad
+    relief = pw.relief_pressure_pa
+    steady_speed, _ = pw.steady_pump_state(relief)
+    p[P_RELIEF_CRACK] = relief - pw.relief_override_pa
+    # passes the pump's steady flow at the set pressure
+    p[P_RELIEF_GAIN] = pw.pump_displacement_m3_per_rad * steady_speed / pw.relief_override_pa
+    p[P_SUPPLY] = SUPPLY_PUMP if pw.supply == "pump" else SUPPLY_REGULATED
+    p[P_REG_GAIN] = pw.regulator_conductance_m3_s_per_pa
+    p[P_REG_PRESSURE] = pw.precharge_pressure_pa
+    p[P_SPOOL_MODE] = spool_mode
+    s_min, s_max = spool_limits(params)
+    p[P_S_MIN] = s_min
+    p[P_S_MAX] = s_max
+    return p

@@ -1,0 +1,97 @@
+"""Orifice law, port openings and spool dynamics, spec section 3.
+
+Openings are in metres of port opening; flows in m^3/s. The orifice law is
+``Q = c_v * opening * g(dp)`` with ``g(dp) = sgn(dp) sqrt|dp|`` above the
+transition pressure ``dp_tr`` and an odd cubic below it that matches value and
+slope at ``dp_tr`` (laminar transition; docs/model.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def orifice_g(dp, dp_tr):
+    """sgn(dp) sqrt|dp|, laminar (odd cubic) below dp_tr; C1 at the junction."""
+    adp = abs(dp)
+    if adp >= dp_tr:
+        return math.copysign(math.sqrt(adp), dp)
+    r = dp / dp_tr
+    return 0.25 * math.sqrt(dp_tr) * r * (5.0 - r * r)
+
+
+@njit(cache=True)
+def orifice_g_slope(dp, dp_tr):
+    """dg/d(dp)."""
+    adp = abs(dp)
+    if adp >= dp_tr:
+        return 0.5 / math.sqrt(adp)
+    r = dp / dp_tr
+    return 0.25 / math.sqrt(dp_tr) * (5.0 - 3.0 * r * r)
+
+
+@njit(cache=True)
+def clip_opening(z, width):
+    """clip(z, 0, width) and its derivative dz."""
+    if z <= 0.0:
+        return 0.0, 0.0
+    if z >= width:
+        return width, 0.0
+    return z, 1.0
+
+
+@njit(cache=True)
+def orv_port_openings(spool, port_index, width):
+    """(supply opening, d/ds, reservoir opening, d/ds) of ORV port ``port_index`` (0-based).
+
+    Port k starts at a_k = 2 k w (0-based k): S_k = clip(s - a_k, 0, w),
+    R_k = clip(a_k - s, 0, w).
+    """
+    start = 2.0 * port_index * width
+    supply, dsupply = clip_opening(spool - start, width)
+    vent, dvent = clip_opening(start - spool, width)
+    return supply, dsupply, vent, -dvent
+
+
+@njit(cache=True)
+def mvs_openings(spool, width):
+    """(supply opening, d/ds, reservoir opening, d/ds) of a critically lapped MVS valve."""
+    supply, dsupply = clip_opening(spool, width)
+    vent, dvent = clip_opening(-spool, width)
+    return supply, dsupply, vent, -dvent
+
+
+@njit(cache=True)
+def crossflow_opening(open_i, open_j, rule):
+    """Opening that connects two ports open to the same chamber (rule 1 max, 2 min, 0 none).
+
+    Returns (opening, d opening / d open_i, d opening / d open_j).
+    """
+    if rule == 0 or open_i <= 0.0 or open_j <= 0.0:
+        return 0.0, 0.0, 0.0
+    if rule == 1:
+        if open_i >= open_j:
+            return open_i, 1.0, 0.0
+        return open_j, 0.0, 1.0
+    if open_i <= open_j:
+        return open_i, 1.0, 0.0
+    return open_j, 0.0, 1.0
+
+
+@njit(cache=True)
+def spool_acceleration(spool, velocity, hysteresis, command_v, wv, dv, kv_pct, x_max, f_hs):
+    """x'' from (1/w^2) x'' + (2 D / w) x' + x + f_hs x_max h = K_v u x_max / 100.
+
+    ``hysteresis`` is the Dahl state h in [-1, 1] that stands for sgn(x').
+    """
+    target = kv_pct * command_v / 100.0 * x_max
+    return wv * wv * (target - spool - f_hs * x_max * hysteresis) - 2.0 * dv * wv * velocity
+
+
+@njit(cache=True)
+def dahl_rate(velocity, hysteresis, travel):
+    """Dahl model dh/dt = (x'/delta) (1 - h sgn(x')): h -> sgn(x') after ~delta of travel."""
+    return (velocity - abs(velocity) * hysteresis) / travel

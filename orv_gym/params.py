@@ -1,0 +1,460 @@
+"""Parameter dataclasses, named presets and validation.
+
+Every physical value is SI (Pa gauge, m, s, rad, kg) with the unit in its name.
+Defaults are the study's Table 1 (spec section 9); values the study does not
+give are ours and are explained in ``docs/model.md``.
+
+Data flows one way: these dataclasses are validated here, packed into a flat
+float vector by :func:`orv_gym.model.layout.pack_params` and only then seen by
+the compiled model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal
+
+LPM = 1.0e-3 / 60.0  # one litre per minute in m^3/s
+GRAVITY = 9.81
+
+ValveType = Literal["orv", "mvs"]
+CrossflowRule = Literal["max", "min", "none"]
+InertiaModel = Literal["rigid", "tip_gravity_only"]
+
+
+class ParameterError(ValueError):
+    """A parameter set that the model refuses, with the offending name and value."""
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ParameterError(
+                f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}"
+            )
+
+
+def _non_negative(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ParameterError(
+                f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}"
+            )
+
+
+@dataclass(frozen=True)
+class MuscleParams:
+    """Ideal McKibben muscle (Tondu & Lopez), spec section 2."""
+
+    rest_length_m: float = 0.1778
+    rest_radius_m: float = 0.0064
+    rest_braid_angle_rad: float = math.radians(29.67)
+    bulk_modulus_pa: float = 2.15e9  # fluid, constant
+
+    def validate(self) -> None:
+        _positive(self, "rest_length_m", "rest_radius_m", "bulk_modulus_pa")
+        angle = self.rest_braid_angle_rad
+        # a > b (a contraction window exists) needs tan^2(alpha0) < 2, i.e. alpha0 < 54.7 deg
+        if not (0.0 < angle < math.atan(math.sqrt(2.0))):
+            raise ParameterError(
+                "MuscleParams.rest_braid_angle_rad must be in (0, 0.9553) rad "
+                f"(below the 54.7 deg neutral angle), got {angle!r}"
+            )
+
+    @property
+    def a(self) -> float:
+        return 3.0 / math.tan(self.rest_braid_angle_rad) ** 2
+
+    @property
+    def b(self) -> float:
+        return 1.0 / math.sin(self.rest_braid_angle_rad) ** 2
+
+    @property
+    def max_contraction_strain(self) -> float:
+        """Strain where the active area vanishes, ``1 - sqrt(b/a)``."""
+        return 1.0 - math.sqrt(self.b / self.a)
+
+    @property
+    def min_contraction_strain(self) -> float:
+        """Strain (negative: extension) where the braid straightens and V = 0."""
+        return 1.0 - 1.0 / math.cos(self.rest_braid_angle_rad)
+
+
+@dataclass(frozen=True)
+class ValveParams:
+    """Spool valves (ORV and MVS share sizing and spool dynamics), spec section 3."""
+
+    nominal_flow_m3_s: float = 63.0 * LPM
+    nominal_pressure_drop_pa: float = 350e3
+    rated_stroke_m: float = 10.82e-3  # = port width = land width (critically lapped)
+    gain_pct_stroke_per_volt: float = 10.0  # K_v
+    natural_frequency_rad_s: float = 2.0 * math.pi * 1800.0
+    damping_ratio: float = 1.0
+    hysteresis_fraction: float = 0.03  # f_hs, of rated stroke
+    # Dahl hysteresis model: spool travel (fraction of stroke) over which the
+    # hysteresis offset reverses after a change of direction.
+    hysteresis_travel_fraction: float = 0.005
+    # Below this pressure drop the orifice law turns laminar (C1 blend).
+    transition_pressure_pa: float = 1.0e3
+    crossflow_rule: CrossflowRule = "max"
+    # If set, replaces Q_N / sqrt(dp_N/2) / x_max (used by the bench scenario).
+    flow_coefficient_override: float | None = None
+
+    def validate(self) -> None:
+        _positive(
+            self,
+            "nominal_flow_m3_s",
+            "nominal_pressure_drop_pa",
+            "rated_stroke_m",
+            "gain_pct_stroke_per_volt",
+            "natural_frequency_rad_s",
+            "damping_ratio",
+            "hysteresis_travel_fraction",
+            "transition_pressure_pa",
+        )
+        _non_negative(self, "hysteresis_fraction")
+        if self.hysteresis_fraction >= 0.5:
+            raise ParameterError(
+                f"ValveParams.hysteresis_fraction must be < 0.5, got {self.hysteresis_fraction!r}"
+            )
+        if self.crossflow_rule not in ("max", "min", "none"):
+            raise ParameterError(
+                "ValveParams.crossflow_rule must be 'max', 'min' or 'none', "
+                f"got {self.crossflow_rule!r}"
+            )
+        if self.flow_coefficient_override is not None:
+            _positive(self, "flow_coefficient_override")
+
+    @property
+    def flow_coefficient(self) -> float:
+        """c_v in m^3/s per (m of opening * sqrt(Pa))."""
+        if self.flow_coefficient_override is not None:
+            return self.flow_coefficient_override
+        return (
+            self.nominal_flow_m3_s
+            / math.sqrt(self.nominal_pressure_drop_pa / 2.0)
+            / self.rated_stroke_m
+        )
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """1-DOF arm (pulley, arm, tip mass), spec section 4.
+
+    ``plant = "hanging_load"`` turns it into the bench rig of spec section 8: a
+    mass ``tip_mass_kg`` hanging on the bundle, coordinate = bundle contraction
+    in m, resting on a stop at zero contraction.
+    """
+
+    pulley_mass_kg: float = 1.0
+    pulley_radius_m: float = 0.05
+    arm_mass_kg: float = 0.5
+    arm_length_m: float = 1.0
+    tip_mass_kg: float = 2.2
+    damping_nms_per_rad: float = 0.029
+    bundle_offset_m: float = 0.0135  # x_b0, calibrated (docs/model.md)
+    inertia_model: InertiaModel = "tip_gravity_only"
+    inertia_override_kgm2: float | None = None
+    plant: Literal["arm", "hanging_load"] = "arm"
+    gravity_m_s2: float = GRAVITY
+
+    def validate(self) -> None:
+        _positive(
+            self,
+            "pulley_mass_kg",
+            "pulley_radius_m",
+            "arm_mass_kg",
+            "arm_length_m",
+            "tip_mass_kg",
+            "gravity_m_s2",
+        )
+        _non_negative(self, "damping_nms_per_rad")
+        if not math.isfinite(self.bundle_offset_m):
+            raise ParameterError(f"ArmParams.bundle_offset_m must be finite, got {self.bundle_offset_m!r}")
+        if self.inertia_model not in ("rigid", "tip_gravity_only"):
+            raise ParameterError(
+                "ArmParams.inertia_model must be 'rigid' or 'tip_gravity_only', "
+                f"got {self.inertia_model!r}"
+            )
+        if self.plant not in ("arm", "hanging_load"):
+            raise ParameterError(f"ArmParams.plant must be 'arm' or 'hanging_load', got {self.plant!r}")
+        if self.inertia_override_kgm2 is not None:
+            _positive(self, "inertia_override_kgm2")
+
+    @property
+    def inertia_kgm2(self) -> float:
+        """Moment of inertia about the pivot (kg m^2); kg for the hanging load."""
+        if self.plant == "hanging_load":
+            return self.tip_mass_kg
+        if self.inertia_override_kgm2 is not None:
+            return self.inertia_override_kgm2
+        base = (
+            self.pulley_mass_kg * self.pulley_radius_m**2 / 2.0
+            + self.arm_mass_kg * self.arm_length_m**2 / 3.0
+        )
+        if self.inertia_model == "rigid":
+            base += self.tip_mass_kg * self.arm_length_m**2
+        return base
+
+    @property
+    def gravity_torque_nm(self) -> float:
+        """Amplitude of tau_load = amplitude * cos(theta) (N m); N for the hanging load."""
+        if self.plant == "hanging_load":
+            return self.tip_mass_kg * self.gravity_m_s2
+        g = self.gravity_m_s2
+        return self.tip_mass_kg * g * self.arm_length_m + self.arm_mass_kg * g * self.arm_length_m / 2.0
+
+    @property
+    def lever_m(self) -> float:
+        """dx_b / dq: pulley radius for the arm, 1 for the hanging load."""
+        return 1.0 if self.plant == "hanging_load" else self.pulley_radius_m
+
+
+@dataclass(frozen=True)
+class PowerUnitParams:
+    """Hydraulic power unit: accumulator, motor-pump, relief valve (spec section 5).
+
+    ``supply = "regulated"`` replaces the motor-pump by a pressure regulator
+    (the bench's pressurized water column) feeding the gas cushion through a
+    linear conductance.
+    """
+
+    precharge_pressure_pa: float = 760e3  # P_si
+    initial_gas_volume_m3: float = 3.8e-4  # V_si
+    atmospheric_pressure_pa: float = 101.325e3
+    gas_law: Literal["absolute", "gauge"] = "absolute"
+    motor_inductance_h: float = 1.1e-4
+    motor_resistance_ohm: float = 0.45
+    motor_back_emf_v_s_per_rad: float = 0.017
+    motor_torque_nm_per_a: float = 0.017
+    motor_voltage_v: float = 10.0
+    pump_inertia_kgm2: float = 9.45e-5
+    pump_displacement_m3_per_rad: float = 2.0e-7
+    relief_set_pressure_pa: float | None = None  # None: = precharge (spec section 5)
+    # The relief valve passes the pump's steady flow at the set pressure and
+    # cracks this far below it (a proportional relief characteristic).
+    relief_override_pa: float = 10e3
+    supply: Literal["pump", "regulated"] = "pump"
+    regulator_conductance_m3_s_per_pa: float = 8.0e-9
+
+    def validate(self) -> None:
+        _positive(
+            self,
+            "precharge_pressure_pa",
+            "initial_gas_volume_m3",
+            "motor_inductance_h",
+            "motor_resistance_ohm",
+            "motor_back_emf_v_s_per_rad",
+            "motor_torque_nm_per_a",
+            "pump_inertia_kgm2",
+            "pump_displacement_m3_per_rad",
+            "relief_override_pa",
+            "regulator_conductance_m3_s_per_pa",
+        )
+        _non_negative(self, "atmospheric_pressure_pa", "motor_voltage_v")
+        if self.gas_law not in ("absolute", "gauge"):
+            raise ParameterError(f"PowerUnitParams.gas_law must be 'absolute' or 'gauge', got {self.gas_law!r}")
+        if self.supply not in ("pump", "regulated"):
+            raise ParameterError(f"PowerUnitParams.supply must be 'pump' or 'regulated', got {self.supply!r}")
+        if self.relief_set_pressure_pa is not None:
+            _positive(self, "relief_set_pressure_pa")
+
+    @property
+    def relief_pressure_pa(self) -> float:
+        return self.precharge_pressure_pa if self.relief_set_pressure_pa is None else self.relief_set_pressure_pa
+
+    def steady_pump_state(self, supply_pressure_pa: float) -> tuple[float, float]:
+        """(pump speed rad/s, motor current A) in steady state at a given supply pressure."""
+        current = self.pump_displacement_m3_per_rad * supply_pressure_pa / self.motor_torque_nm_per_a
+        speed = (self.motor_voltage_v - self.motor_resistance_ohm * current) / self.motor_back_emf_v_s_per_rad
+        return max(speed, 0.0), current
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """The study's feedforward + PI baseline with orderly recruitment (spec section 6)."""
+
+    kp_v_per_rad: float = 53.1
+    ki_v_per_rad_s: float = 27.2
+    kth: float = 1.0  # priming threshold factor in (0, 1]
+    # Priming (not given by the study; docs/model.md): open the primed unit
+    # this far (fraction of stroke) until its pressure exceeds
+    # priming_detect_pa, then hold it near priming_hold_pa.
+    priming_fill_fraction: float = 0.3
+    priming_detect_pa: float = 10e3
+    priming_hold_pa: float = 5e3
+    priming_gain_per_pa: float = 2.0e-6  # opening (fraction of stroke) per Pa of hold error
+    anti_windup: bool = True
+
+    def validate(self) -> None:
+        _non_negative(self, "kp_v_per_rad", "ki_v_per_rad_s", "priming_gain_per_pa")
+        _positive(self, "priming_fill_fraction", "priming_detect_pa")
+        _non_negative(self, "priming_hold_pa")
+        if not (isinstance(self.kth, (int, float)) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
+            raise ParameterError(f"ControllerParams.kth must be in (0, 1], got {self.kth!r}")
+        if self.priming_fill_fraction > 1.0:
+            raise ParameterError(
+                f"ControllerParams.priming_fill_fraction must be <= 1, got {self.priming_fill_fraction!r}"
+            )
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Fast-path integration settings."""
+
+    control_dt_s: float = 1.0e-3
+    substeps: int = 10
+
+    def validate(self) -> None:
+        _positive(self, "control_dt_s")
+        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
+            raise ParameterError(f"SolverParams.substeps must be an int >= 1, got {self.substeps!r}")
+
+
+@dataclass(frozen=True)
+class SystemParams:
+    """Everything the plant needs: muscles, valves, arm, power unit, and the architecture."""
+
+    valve_type: ValveType = "orv"
+    n_units: int = 2
+    muscle: MuscleParams = field(default_factory=MuscleParams)
+    valve: ValveParams = field(default_factory=ValveParams)
+    arm: ArmParams = field(default_factory=ArmParams)
+    power: PowerUnitParams = field(default_factory=PowerUnitParams)
+
+    def validate(self) -> SystemParams:
+        if self.valve_type not in ("orv", "mvs"):
+            raise ParameterError(f"SystemParams.valve_type must be 'orv' or 'mvs', got {self.valve_type!r}")
+        if not isinstance(self.n_units, int) or isinstance(self.n_units, bool) or self.n_units < 2:
+            raise ParameterError(f"SystemParams.n_units must be an int >= 2, got {self.n_units!r}")
+        if self.n_units > 16:
+            raise ParameterError(f"SystemParams.n_units must be <= 16, got {self.n_units!r}")
+        self.muscle.validate()
+        self.valve.validate()
+        self.arm.validate()
+        self.power.validate()
+        return self
+
+    @property
+    def n_spools(self) -> int:
+        return 1 if self.valve_type == "orv" else self.n_units
+
+    def with_overrides(self, **overrides: Any) -> SystemParams:
+        """Replace fields by dotted names, e.g. ``{"arm.tip_mass_kg": 1.0}``."""
+        return apply_overrides(self, overrides)
+
+    def bundle_strain(self, angle: float) -> float:
+        return (self.arm.bundle_offset_m + self.arm.lever_m * angle) / self.muscle.rest_length_m
+
+    def check_angle_range(self, angle_min_rad: float, angle_max_rad: float) -> None:
+        """Refuse an operating range that leaves the ideal muscle's valid window."""
+        lo, hi = self.muscle.min_contraction_strain, self.muscle.max_contraction_strain
+        for angle in (angle_min_rad, angle_max_rad):
+            eps = self.bundle_strain(angle)
+            if not (lo < eps < hi):
+                raise ParameterError(
+                    f"angle {math.degrees(angle):.2f} deg gives bundle strain {eps:.4f}, outside the "
+                    f"ideal muscle's window ({lo:.4f}, {hi:.4f}); check ArmParams.bundle_offset_m="
+                    f"{self.arm.bundle_offset_m!r} and the trajectory"
+                )
+
+
+def apply_overrides(obj: Any, overrides: dict[str, Any]) -> Any:
+    """Return a copy of a (nested) frozen dataclass with dotted-name fields replaced."""
+    nested: dict[str, dict[str, Any]] = {}
+    direct: dict[str, Any] = {}
+    names = {f.name for f in fields(obj)}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if head not in names:
+            raise ParameterError(
+                f"unknown parameter {key!r} for {type(obj).__name__}; known: {sorted(names)}"
+            )
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = value
+    for head, sub in nested.items():
+        current = getattr(obj, head)
+        if not dataclasses.is_dataclass(current):
+            raise ParameterError(f"parameter {head!r} of {type(obj).__name__} has no sub-fields")
+        direct[head] = apply_overrides(current, sub)
+    return replace(obj, **direct)
+
+
+# ---------------------------------------------------------------------------
+# Presets. The calibration that picks "default" is in docs/model.md and is
+# rerun by benchmarks/calibrate.py.
+
+
+def _preset_default() -> SystemParams:
+    return SystemParams()
+
+
+def _preset_rigid() -> SystemParams:
+    return SystemParams(arm=ArmParams(inertia_model="rigid"))
+
+
+def _preset_study_literal() -> SystemParams:
+    """Closest to the study's printed choices: rigid inertia, gauge gas law, max cross-flow."""
+    return SystemParams(
+        arm=ArmParams(inertia_model="rigid"),
+        power=PowerUnitParams(gas_law="gauge"),
+        valve=ValveParams(crossflow_rule="max"),
+    )
+
+
+def bench_flow_coefficient(
+    spool_diameter_m: float = 0.0254, discharge_coefficient: float = 0.611, density_kg_m3: float = 998.0
+) -> float:
+    """c_v = pi d_v alpha_d sqrt(2 / rho) for the bench valve (spec section 8)."""
+    return math.pi * spool_diameter_m * discharge_coefficient * math.sqrt(2.0 / density_kg_m3)
+
+
+def _preset_bench() -> SystemParams:
+    return SystemParams(
+        valve_type="orv",
+        n_units=2,
+        muscle=MuscleParams(
+            rest_length_m=0.127,
+            rest_radius_m=0.0064,
+            rest_braid_angle_rad=math.radians(29.67),
+            bulk_modulus_pa=9.89e7,
+        ),
+        valve=ValveParams(rated_stroke_m=3.0e-3, flow_coefficient_override=bench_flow_coefficient()),
+        arm=ArmParams(
+            plant="hanging_load",
+            tip_mass_kg=11.1 / GRAVITY,
+            bundle_offset_m=0.0,
+            damping_nms_per_rad=20.0,  # N s/m on the load; see docs/model.md
+        ),
+        power=PowerUnitParams(
+            supply="regulated",
+            precharge_pressure_pa=207e3,
+            initial_gas_volume_m3=5.0e-4,
+        ),
+    )
+
+
+PRESETS = {
+    "default": _preset_default,
+    "rigid": _preset_rigid,
+    "study_literal": _preset_study_literal,
+    "bench": _preset_bench,
+}
+
+
+def preset(name: str, **overrides: Any) -> SystemParams:
+    """A named parameter set, optionally with dotted-name overrides; validated."""
+    try:
+        factory = PRESETS[name]
+    except KeyError:
+        raise ParameterError(f"unknown preset {name!r}; known presets: {sorted(PRESETS)}") from None
+    params = factory()
+    if overrides:
+        params = apply_overrides(params, overrides)
+    return params.validate()
