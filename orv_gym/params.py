@@ -89,18 +89,22 @@ class ValveParams:
     """Spool valves (ORV and MVS share sizing and spool dynamics), spec section 3."""
 
     nominal_flow_m3_s: float = 63.0 * LPM
-    nominal_pressure_drop_pa: float = 350e3
+    # 3.5 MPa per metering land (the G761 rating), not the table's 350 kPa: chosen by the calibration
+    nominal_pressure_drop_pa: float = 3.5e6
     rated_stroke_m: float = 10.82e-3  # = port width = land width (critically lapped)
     gain_pct_stroke_per_volt: float = 10.0  # K_v
     natural_frequency_rad_s: float = 2.0 * math.pi * 1800.0
     damping_ratio: float = 1.0
     hysteresis_fraction: float = 0.03  # f_hs, of rated stroke
-    # Dahl hysteresis model: spool travel (fraction of stroke) over which the
-    # hysteresis offset reverses after a change of direction.
+    # How sgn(x') in the spool equation is made well-posed (docs/model.md):
+    # "tanh": f_hs tanh(x' / v_h) with v_h = hysteresis_velocity_fraction * x_max * w_v;
+    # "dahl": a Dahl hysteresis state that reverses over hysteresis_travel_fraction of stroke.
+    hysteresis_model: Literal["tanh", "dahl"] = "tanh"
+    hysteresis_velocity_fraction: float = 1.0e-3
     hysteresis_travel_fraction: float = 0.005
     # Below this pressure drop the orifice law turns laminar (C1 blend).
     transition_pressure_pa: float = 1.0e3
-    crossflow_rule: CrossflowRule = "max"
+    crossflow_rule: CrossflowRule = "min"  # calibrated (docs/model.md)
     # If set, replaces Q_N / sqrt(dp_N/2) / x_max (used by the bench scenario).
     flow_coefficient_override: float | None = None
 
@@ -114,8 +118,13 @@ class ValveParams:
             "natural_frequency_rad_s",
             "damping_ratio",
             "hysteresis_travel_fraction",
+            "hysteresis_velocity_fraction",
             "transition_pressure_pa",
         )
+        if self.hysteresis_model not in ("tanh", "dahl"):
+            raise ParameterError(
+                f"ValveParams.hysteresis_model must be 'tanh' or 'dahl', got {self.hysteresis_model!r}"
+            )
         _non_negative(self, "hysteresis_fraction")
         if self.hysteresis_fraction >= 0.5:
             raise ParameterError(
@@ -156,7 +165,7 @@ class ArmParams:
     arm_length_m: float = 1.0
     tip_mass_kg: float = 2.2
     damping_nms_per_rad: float = 0.029
-    bundle_offset_m: float = 0.0135  # x_b0, calibrated (docs/model.md)
+    bundle_offset_m: float = 0.014  # x_b0, calibrated (docs/model.md)
     inertia_model: InertiaModel = "tip_gravity_only"
     inertia_override_kgm2: float | None = None
     plant: Literal["arm", "hanging_load"] = "arm"
@@ -304,13 +313,21 @@ class ControllerParams:
 
 @dataclass(frozen=True)
 class SolverParams:
-    """Fast-path integration settings."""
+    """Fast-path integration settings.
+
+    ``substeps``: the largest substep is ``control_dt_s / substeps``; the
+    embedded error estimate refines below it (the spool transient after each
+    input change). ``tolerance`` scales the per-state error scales of
+    :func:`orv_gym.integrate.fast.error_scale`. Defaults chosen by the
+    fast-vs-reference agreement study in docs/model.md.
+    """
 
     control_dt_s: float = 1.0e-3
-    substeps: int = 10
+    substeps: int = 4
+    tolerance: float = 3.0
 
     def validate(self) -> None:
-        _positive(self, "control_dt_s")
+        _positive(self, "control_dt_s", "tolerance")
         if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
             raise ParameterError(f"SolverParams.substeps must be an int >= 1, got {self.substeps!r}")
 
@@ -400,11 +417,10 @@ def _preset_rigid() -> SystemParams:
 
 
 def _preset_study_literal() -> SystemParams:
-    """Closest to the study's printed choices: rigid inertia, gauge gas law, max cross-flow."""
+    """The study's printed values where ours differ: dp_N = 350 kPa, max cross-flow, gauge gas law."""
     return SystemParams(
-        arm=ArmParams(inertia_model="rigid"),
         power=PowerUnitParams(gas_law="gauge"),
-        valve=ValveParams(crossflow_rule="max"),
+        valve=ValveParams(crossflow_rule="max", nominal_pressure_drop_pa=350e3),
     )
 
 

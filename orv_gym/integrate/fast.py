@@ -116,15 +116,43 @@ def project_on_stops(y, p):
 
 
 @njit(cache=True)
-def advance(y, quad, u, dt, substeps, p, ws, jac, piv):
+def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, piv, work):
+    """One ROS2 step of size h from y: fills k1, k2 (state) and g0, g1 (ledger rates)."""
+    N = y.shape[0]
+    status = evaluate(y, u, p, f0, g0, jac, True, h, work)
+    for r in range(N):
+        for c in range(N):
+            jac[r, c] = -GAMMA * h * jac[r, c]
+        jac[r, r] += 1.0
+    lu_factor(jac, piv)
+    for r in range(N):
+        k1[r] = f0[r]
+    lu_solve(jac, piv, k1)
+    for r in range(N):
+        ystage[r] = y[r] + h * k1[r]
+    evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
+    for r in range(N):
+        k2[r] -= 2.0 * k1[r]
+    lu_solve(jac, piv, k2)
+    return status
+
+
+@njit(cache=True)
+def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, piv):
     """Advance state ``y`` and ledgers ``quad`` by ``dt`` with inputs ``u`` held; in place.
 
-    ``ws`` is scratch of length >= :func:`workspace_size`; ``jac`` an N x N
-    scratch matrix; ``piv`` an int64 scratch vector of length N. Returns the
-    worst status seen (0 ok, 1 muscle strain out of range, 2 non-finite state).
+    Substeps are at most ``h_max`` and adapted below it by the embedded
+    first-order estimate ``h/2 (k1 + k2)`` (linearly implicit Euler vs ROS2),
+    measured against ``scale`` (absolute tolerance per state) in the max norm.
+    The spool's fast transient after an input change is where small steps are
+    needed; elsewhere the steps sit at ``h_max``. ``h_first[0]`` carries the
+    first substep size from one control period to the next.
+
+    Scratch: ``ws`` of length >= :func:`workspace_size`, ``jac`` N x N,
+    ``piv`` int64 of length N. Returns the worst status seen (0 ok, 1 muscle
+    strain out of range, 2 non-finite state) and the number of substeps taken.
     """
     N = y.shape[0]
-    h = dt / substeps
     f0 = ws[0:N]
     k1 = ws[N:2 * N]
     k2 = ws[2 * N:3 * N]
@@ -132,34 +160,46 @@ def advance(y, quad, u, dt, substeps, p, ws, jac, piv):
     g0 = ws[4 * N:4 * N + L.N_QUAD]
     g1 = ws[4 * N + L.N_QUAD:4 * N + 2 * L.N_QUAD]
     work = ws[4 * N + 2 * L.N_QUAD:]
+    h_min = dt * 1e-6
     status = 0
-    for _ in range(substeps):
-        st = evaluate(y, u, p, f0, g0, jac, True, h, work)
+    t = 0.0
+    h = min(h_first[0], h_max, dt)
+    first = True
+    steps = 0
+    while t < dt * (1.0 - 1e-12):
+        h = min(h, dt - t)
+        st = _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, piv, work)
+        # Shampine's filtered estimate W^-1 (y_ros2 - y_euler): stiff components
+        # whose local errors the L-stable step damps at once do not shrink h
+        for r in range(N):
+            ystage[r] = 0.5 * h * (k1[r] + k2[r])
+        lu_solve(jac, piv, ystage)
+        err = 0.0
+        for r in range(N):
+            e = abs(ystage[r]) / scale[r]
+            if not (e <= err):  # also catches NaN
+                err = e
+        if err > 1.0 and h > h_min:
+            h = max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
+            continue
         if st > status:
             status = st
-        for r in range(N):
-            for c in range(N):
-                jac[r, c] = -GAMMA * h * jac[r, c]
-            jac[r, r] += 1.0
-        lu_factor(jac, piv)
-        for r in range(N):
-            k1[r] = f0[r]
-        lu_solve(jac, piv, k1)
-        for r in range(N):
-            ystage[r] = y[r] + h * k1[r]
-        evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
-        for r in range(N):
-            k2[r] -= 2.0 * k1[r]
-        lu_solve(jac, piv, k2)
         for r in range(N):
             y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
         for r in range(L.N_QUAD):
             quad[r] += 0.5 * h * (g0[r] + g1[r])
         project_on_stops(y, p)
+        t += h
+        steps += 1
+        if first:
+            h_first[0] = h
+            first = False
+        grow = 2.0 if err < 0.0625 else 0.9 / math.sqrt(err)
+        h = min(h * grow, h_max)
     for r in range(N):
         if not math.isfinite(y[r]):
-            return STATUS_NONFINITE
-    return status
+            return STATUS_NONFINITE, steps
+    return status, steps
 
 
 def workspace_size(n_units: int, n_spools: int) -> int:
@@ -167,12 +207,46 @@ def workspace_size(n_units: int, n_spools: int) -> int:
     return 4 * N + 2 * L.N_QUAD + work_size(n_units)
 
 
-class FastIntegrator:
-    """Owns the scratch buffers of :func:`advance` for one system."""
+def error_scale(packed_params: np.ndarray, tolerance: float = 1.0) -> np.ndarray:
+    """Absolute tolerance per state for the substep control (times ``tolerance``).
 
-    def __init__(self, packed_params: np.ndarray, substeps: int = 10) -> None:
-        if int(substeps) != substeps or substeps < 1:
+    Each scale is a physically small amount of its quantity: 1e-6 rad of arm
+    angle, 0.2 kPa of muscle pressure (as fluid volume), 1e-4 of the spool
+    stroke, and so on (docs/model.md).
+    """
+    p = packed_params
+    n = int(p[L.P_N_UNITS])
+    ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
+    sl = L.state_slices(n, ns)
+    scale = np.empty(L.state_size(n, ns))
+    hanging = int(p[L.P_PLANT]) == L.PLANT_HANGING
+    angle_tol = 1e-8 if hanging else 1e-6  # m of load travel, rad of arm angle
+    scale[sl["angle"]] = angle_tol
+    scale[sl["rate"]] = angle_tol * 100.0
+    rest_volume = np.pi * p[L.P_R0] ** 2 * p[L.P_L0]
+    scale[sl["fluid_volume"]] = rest_volume * 200.0 / p[L.P_K]
+    x_max = p[L.P_XMAX]
+    scale[sl["spool"]] = 1e-4 * x_max
+    scale[sl["spool_velocity"]] = 1e-4 * x_max * p[L.P_WV]
+    scale[sl["hysteresis"]] = 1e-3
+    scale[sl["gas_volume"]] = 1e-4 * p[L.P_VSI]
+    scale[sl["pump_speed"]] = 1e-2
+    scale[sl["motor_current"]] = 1e-3
+    return scale * tolerance
+
+
+class FastIntegrator:
+    """Owns the scratch buffers and step-size memory of :func:`advance` for one system.
+
+    ``substeps`` sets the largest substep, ``control_dt / substeps``;
+    ``tolerance`` scales the per-state error scales of :func:`error_scale`.
+    """
+
+    def __init__(self, packed_params: np.ndarray, substeps: int = 10, tolerance: float = 1.0) -> None:
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
+        if not (math.isfinite(tolerance) and tolerance > 0):
+            raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
         self.params = packed_params
         self.substeps = int(substeps)
         n = int(packed_params[L.P_N_UNITS])
@@ -181,6 +255,18 @@ class FastIntegrator:
         self._ws = np.zeros(workspace_size(n, ns))
         self._jac = np.zeros((N, N))
         self._piv = np.zeros(N, dtype=np.int64)
+        self._scale = error_scale(packed_params, tolerance)
+        self._h_first = np.array([np.inf])
+        self.substeps_taken = 0
+
+    def reset(self) -> None:
+        self._h_first[0] = np.inf
+        self.substeps_taken = 0
 
     def advance(self, y: np.ndarray, quad: np.ndarray, u: np.ndarray, dt: float) -> int:
-        return advance(y, quad, u, dt, self.substeps, self.params, self._ws, self._jac, self._piv)
+        status, steps = advance(
+            y, quad, u, dt, dt / self.substeps, self._h_first, self.params, self._scale,
+            self._ws, self._jac, self._piv,
+        )
+        self.substeps_taken += steps
+        return status

@@ -65,12 +65,15 @@ def initial_state(
     elif params.valve_type == "orv":
         spool[0] = 2 * (k0 - 1) * w
     else:
-        full = (1.0 - va.hysteresis_fraction) * w  # where +10 V settles, approached from below
+        # where +-10 V settles: the full stroke with the regularized sgn (no
+        # offset at rest), short of it by f_hs with the Dahl model
+        dahl = va.hysteresis_model == "dahl"
+        full = (1.0 - va.hysteresis_fraction) * w if dahl else w
         for j in range(n):
             if j < k0 - 1:
-                spool[j], hyst[j] = full, 1.0
+                spool[j], hyst[j] = full, (1.0 if dahl else 0.0)
             elif j > k0 - 1:
-                spool[j], hyst[j] = -full, -1.0
+                spool[j], hyst[j] = -full, (-1.0 if dahl else 0.0)
     y[sl["gas_volume"]] = pw.initial_gas_volume_m3
     if pw.supply == "pump":
         speed, current = pw.steady_pump_state(pw.precharge_pressure_pa)

@@ -10,7 +10,7 @@ State vector (``n`` muscles, ``ns`` spools: 1 for the ORV, ``n`` for the MVS)::
      m_1 .. m_n,               muscle fluid volume at zero pressure (m^3)
      s_1 .. s_ns,              spool positions (m)
      sdot_1 .. sdot_ns,        spool velocities (m/s)
-     h_1 .. h_ns,              Dahl hysteresis states (-1 .. 1)
+     h_1 .. h_ns,              Dahl hysteresis states (-1 .. 1; constant 0 with tanh)
      V_gas, w_pump, I_motor]   accumulator gas volume, pump speed, motor current
 
 Quadratures (metrics and conservation ledgers) live in a separate vector,
@@ -67,7 +67,11 @@ P_REG_PRESSURE = 39
 P_SPOOL_MODE = 40  # 0 second-order dynamics, 1 prescribed velocity
 P_S_MIN = 41
 P_S_MAX = 42
-N_PARAMS = 43
+P_HYST_MODEL = 43  # 0 tanh regularization, 1 Dahl
+P_HYST_VELOCITY = 44  # m/s, tanh regularization velocity
+N_PARAMS = 45
+HYST_TANH = 0
+HYST_DAHL = 1
 
 VALVE_ORV = 0
 VALVE_MVS = 1
@@ -152,6 +156,8 @@ def pack_params(params: SystemParams, spool_mode: int = SPOOL_DYNAMIC) -> np.nda
     p[P_DV] = va.damping_ratio
     p[P_FHS] = va.hysteresis_fraction
     p[P_HYST_TRAVEL] = va.hysteresis_travel_fraction * va.rated_stroke_m
+    p[P_HYST_MODEL] = HYST_TANH if va.hysteresis_model == "tanh" else HYST_DAHL
+    p[P_HYST_VELOCITY] = va.hysteresis_velocity_fraction * va.rated_stroke_m * va.natural_frequency_rad_s
     p[P_DP_TR] = va.transition_pressure_pa
     p[P_XF_RULE] = {"none": RULE_NONE, "max": RULE_MAX, "min": RULE_MIN}[va.crossflow_rule]
     p[P_INERTIA] = arm.inertia_kgm2

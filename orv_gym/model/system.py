@@ -27,6 +27,7 @@ from .power_unit import relief_flow, supply_pressure, supply_pressure_slope
 from .valves import (
     crossflow_opening,
     dahl_rate,
+    hysteresis_sign,
     mvs_openings,
     orifice_g,
     orifice_g_slope,
@@ -207,13 +208,16 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     travel = p[L.P_HYST_TRAVEL]
     s_min = p[L.P_S_MIN]
     s_max = p[L.P_S_MAX]
+    dahl = int(p[L.P_HYST_MODEL]) == L.HYST_DAHL
+    v_h = p[L.P_HYST_VELOCITY]
     for j in range(ns):
         s = y[i_s + j]
         sv = y[i_sv + j]
         h = y[i_h + j]
         if dynamic:
-            sa = spool_acceleration(s, sv, h, u[j], wv, dv, kv, width, fhs)
-            hd = dahl_rate(sv, h, travel)
+            sg, _ = hysteresis_sign(sv, h, dahl, v_h)
+            sa = spool_acceleration(s, sv, sg, u[j], wv, dv, kv, width, fhs)
+            hd = dahl_rate(sv, h, travel) if dahl else 0.0
             pinned = (s >= s_max and sv >= 0.0 and sa >= 0.0) or (s <= s_min and sv <= 0.0 and sa <= 0.0)
         else:
             sa = 0.0
@@ -313,11 +317,13 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
             sv = y[i_sv + j]
             h = y[i_h + j]
             jac[i_sv + j, i_s + j] = -wv * wv
-            jac[i_sv + j, i_sv + j] = -2.0 * dv * wv
-            jac[i_sv + j, i_h + j] = -wv * wv * fhs * width
-            sgn = 1.0 if sv > 0.0 else (-1.0 if sv < 0.0 else 0.0)
-            jac[i_h + j, i_sv + j] = (1.0 - h * sgn) / travel
-            jac[i_h + j, i_h + j] = -abs(sv) / travel
+            _, dsg = hysteresis_sign(sv, h, dahl, v_h)
+            jac[i_sv + j, i_sv + j] = -2.0 * dv * wv - wv * wv * fhs * width * dsg
+            if dahl:
+                jac[i_sv + j, i_h + j] = -wv * wv * fhs * width
+                sgn = 1.0 if sv > 0.0 else (-1.0 if sv < 0.0 else 0.0)
+                jac[i_h + j, i_sv + j] = (1.0 - h * sgn) / travel
+                jac[i_h + j, i_h + j] = -abs(sv) / travel
 
     dqdps_sum = 0.0
     for i in range(n):
@@ -359,3 +365,36 @@ def make_buffers(n_units: int, n_spools: int) -> tuple[np.ndarray, np.ndarray, n
     """(dy, quad_rate, jac, work) arrays sized for one system."""
     N = L.state_size(n_units, n_spools)
     return np.zeros(N), np.zeros(L.N_QUAD), np.zeros((N, N)), np.zeros(work_size(n_units))
+
+
+@njit(cache=True)
+def stop_accelerations(y, u, p, out):
+    """Unconstrained accelerations of the stop-limited coordinates, into ``out``.
+
+    ``out[j]`` for spool j (0 in the prescribed mode), ``out[ns]`` for the load.
+    The reference solver uses their sign to detect release from a stop.
+    """
+    n = int(p[L.P_N_UNITS])
+    ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
+    i_s = 2 + n
+    dynamic = int(p[L.P_SPOOL_MODE]) == L.SPOOL_DYNAMIC
+    dahl = int(p[L.P_HYST_MODEL]) == L.HYST_DAHL
+    for j in range(ns):
+        if dynamic:
+            sg, _ = hysteresis_sign(y[i_s + ns + j], y[i_s + 2 * ns + j], dahl, p[L.P_HYST_VELOCITY])
+            out[j] = spool_acceleration(
+                y[i_s + j], y[i_s + ns + j], sg, u[j],
+                p[L.P_WV], p[L.P_DV], p[L.P_KV], p[L.P_XMAX], p[L.P_FHS],
+            )
+        else:
+            out[j] = 0.0
+    pressures = np.empty(n)
+    muscle_pressures(y, p, pressures)
+    l0 = p[L.P_L0]
+    xb = bundle_contraction(y[0], p[L.P_XB0], p[L.P_LEVER])
+    xb = min(max(xb, (p[L.P_EPS_MIN] + _EPS_MARGIN) * l0), (p[L.P_EPS_MAX] - _EPS_MARGIN) * l0)
+    force = active_area(xb, l0, p[L.P_R0], p[L.P_A], p[L.P_B]) * pressures.sum()
+    hanging = int(p[L.P_PLANT]) == L.PLANT_HANGING
+    out[ns] = (
+        force * p[L.P_LEVER] - load_torque(y[0], p[L.P_GRAV_AMP], hanging) - p[L.P_DAMPING] * y[1]
+    ) / p[L.P_INERTIA]

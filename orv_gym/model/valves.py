@@ -85,10 +85,26 @@ def crossflow_opening(open_i, open_j, rule):
 def spool_acceleration(spool, velocity, hysteresis, command_v, wv, dv, kv_pct, x_max, f_hs):
     """x'' from (1/w^2) x'' + (2 D / w) x' + x + f_hs x_max h = K_v u x_max / 100.
 
-    ``hysteresis`` is the Dahl state h in [-1, 1] that stands for sgn(x').
+    ``hysteresis`` is what stands for sgn(x'): see :func:`hysteresis_sign`.
     """
     target = kv_pct * command_v / 100.0 * x_max
     return wv * wv * (target - spool - f_hs * x_max * hysteresis) - 2.0 * dv * wv * velocity
+
+
+@njit(cache=True)
+def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
+    """What stands for sgn(x') in the spool equation, and its derivative in x'.
+
+    tanh model: tanh(x' / v_h), smooth, zero at rest (a regularized sgn);
+    Dahl model: the hysteresis state h itself.
+    """
+    if dahl:
+        return hysteresis, 0.0
+    z = velocity / velocity_scale
+    if abs(z) > 20.0:
+        return math.copysign(1.0, z), 0.0
+    t = math.tanh(z)
+    return t, (1.0 - t * t) / velocity_scale
 
 
 @njit(cache=True)

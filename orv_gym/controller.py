@@ -1,0 +1,319 @@
+"""The study's baseline: model-based feedforward + PI with orderly recruitment (spec section 6).
+
+Each control step the controller
+
+1. inverts the ideal plant along the reference for the required bundle force,
+   pressure ``P_req`` and contraction rate;
+2. picks the recruitment state ``k`` (units ``1..k-1`` fully open to supply,
+   unit ``k`` controlled) from ``P_req`` and the *measured* supply pressure,
+   and whether unit ``k+1`` is priming (``P_req >= (k - 1 + k_th) P_s``);
+3. inverts the orifice law for the controlled unit's spool opening;
+4. inverts the spool dynamics along that target (central differences on the
+   known reference) and adds PI on the angle error.
+
+It reads only what a bench controller has: the arm angle, the supply pressure,
+the muscle pressures and the known reference; its plant model is a nominal
+parameter vector (no model error unless the user passes a different one).
+
+Priming (not specified by the study, documented in docs/model.md): the primed
+unit's port opens ``priming_fill_fraction`` of the stroke, on top of the
+bundle-following flow, until its pressure exceeds ``priming_detect_pa``
+(it is taut); it then follows the bundle with a proportional hold of its
+pressure near ``priming_hold_pa``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .model import layout as L
+from .model.arm import load_torque
+from .model.muscle import active_area
+from .params import ControllerParams, SystemParams
+from .reference import half_cosine
+
+# controller parameter vector
+C_KP = 0
+C_KI = 1
+C_KTH = 2
+C_FILL = 3
+C_DETECT = 4
+C_HOLD = 5
+C_PGAIN = 6
+C_ANTI_WINDUP = 7
+C_DT = 8
+C_REF_INITIAL = 9
+C_REF_RISE = 10
+C_REF_PERIOD = 11
+C_U_MIN = 12
+C_U_MAX = 13
+N_CTRL = 14
+
+# controller state vector
+CS_INTEGRAL = 0
+CS_PRIMED_TAUT = 1
+CS_STATE = 2  # last recruitment state k (1-based)
+CS_PRIMING = 3  # last priming flag
+CS_TARGET = 4  # last spool targets (one per spool) ...
+N_CTRL_STATE_BASE = 4
+
+_DP_FLOOR = 1.0e3  # Pa, keeps the orifice inversion finite near saturation
+
+
+@njit(cache=True)
+def required_pressure(t, cp, p):
+    """(P_req, Q_req) from the inverse ideal plant along the reference at time t."""
+    ref, ref_rate, ref_acc = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
+    lever = p[L.P_LEVER]
+    torque = (
+        p[L.P_INERTIA] * ref_acc
+        + p[L.P_DAMPING] * ref_rate
+        + load_torque(ref, p[L.P_GRAV_AMP], int(p[L.P_PLANT]) == L.PLANT_HANGING)
+    )
+    x_req = p[L.P_XB0] + lever * ref
+    area = active_area(x_req, p[L.P_L0], p[L.P_R0], p[L.P_A], p[L.P_B])
+    return torque / lever / area, area * lever * ref_rate
+
+
+@njit(cache=True)
+def required_opening(t, k, zero_share, supply_p, cp, p):
+    """Spool opening x_v,req of the controlled unit (m), spec 6.3.
+
+    ``zero_share``: the unit's pressure share is 0 (a priming unit).
+    """
+    p_req, q_req = required_pressure(t, cp, p)
+    if zero_share:
+        share = 0.0
+    else:
+        share = min(max(p_req - (k - 1) * supply_p, 0.0), supply_p)
+    if q_req >= 0.0:
+        drop = supply_p - share
+    else:
+        drop = share
+    x_v = q_req / (p[L.P_CV] * math.sqrt(max(drop, _DP_FLOOR)))
+    width = p[L.P_XMAX]
+    return min(max(x_v, -width), width)
+
+
+@njit(cache=True)
+def spool_voltage(s0, s1, s2, direction, p):
+    """Invert the spool dynamics (spec 3.2) for target position, velocity, acceleration.
+
+    ``direction`` (+1 / -1) stands for sgn(x') in the hysteresis term: the
+    direction in which the target last moved, jumps included, so that a target
+    that stops after rising is still compensated for the hysteresis lag.
+    """
+    wv = p[L.P_WV]
+    x_max = p[L.P_XMAX]
+    if int(p[L.P_HYST_MODEL]) == L.HYST_TANH:
+        direction = math.tanh(s1 / p[L.P_HYST_VELOCITY])  # the model's own regularized sgn
+    pos = s2 / (wv * wv) + 2.0 * p[L.P_DV] * s1 / wv + s0 + p[L.P_FHS] * x_max * direction
+    return 100.0 * pos / (p[L.P_KV] * x_max)
+
+
+@njit(cache=True)
+def _direction(cs, j, target, reversal):
+    """Inverse play operator: the direction the target last moved in (+1 / -1).
+
+    The direction flips only after the target has reversed by more than
+    ``reversal`` from its last extreme (the Dahl model's reversal travel), so
+    that a target that stops after rising is still compensated for the lag,
+    and a target that jitters does not toggle the compensation.
+    """
+    i_t = CS_TARGET + 2 * j
+    extreme = cs[i_t]
+    direction = cs[i_t + 1]
+    if direction >= 0.0:
+        if target > extreme:
+            extreme = target
+        elif target < extreme - reversal:
+            direction = -1.0
+            extreme = target
+    else:
+        if target < extreme:
+            extreme = target
+        elif target > extreme + reversal:
+            direction = 1.0
+            extreme = target
+    cs[i_t] = extreme
+    cs[i_t + 1] = direction
+    return direction
+
+
+@njit(cache=True)
+def _priming_offset(primed_pressure, taut, cp, p):
+    width = p[L.P_XMAX]
+    if taut < 0.5:
+        return cp[C_FILL] * width
+    off = -cp[C_PGAIN] * (primed_pressure - cp[C_HOLD]) * width
+    return min(max(off, -width), cp[C_FILL] * width)
+
+
+@njit(cache=True)
+def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
+    """Valve commands (V) into ``u``; updates controller state ``cs``.
+
+    Returns (recruitment state k, 1 if a unit is priming else 0).
+    """
+    n = int(p[L.P_N_UNITS])
+    orv = int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV
+    dt = cp[C_DT]
+    width = p[L.P_XMAX]
+    ps = max(supply_p, _DP_FLOOR)
+    tol = p[L.P_HYST_TRAVEL]
+
+    p_req, _ = required_pressure(t, cp, p)
+    k = 1
+    while k < n and p_req >= k * ps:
+        k += 1
+    kth = cp[C_KTH]
+    priming = k < n and kth < 1.0 and p_req >= (k - 1 + kth) * ps
+    if k != int(cs[CS_STATE]) or (1.0 if priming else 0.0) != cs[CS_PRIMING]:
+        cs[CS_PRIMED_TAUT] = 0.0
+    cs[CS_STATE] = k
+    cs[CS_PRIMING] = 1.0 if priming else 0.0
+    if priming and muscle_p[k] >= cp[C_DETECT]:
+        cs[CS_PRIMED_TAUT] = 1.0
+
+    ref, _, _ = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
+    error = ref - angle
+    integral_next = cs[CS_INTEGRAL] + error * dt
+    feedback = cp[C_KP] * error + cp[C_KI] * integral_next
+
+    if orv:
+        # ORV: one spool; priming unit k+1 needs the spool past port k
+        port = k if priming else k - 1  # 0-based port under control
+        base = 2.0 * port * width
+        xm = required_opening(t - dt, k, priming, ps, cp, p)
+        x0 = required_opening(t, k, priming, ps, cp, p)
+        xp = required_opening(t + dt, k, priming, ps, cp, p)
+        offset = _priming_offset(muscle_p[k], cs[CS_PRIMED_TAUT], cp, p) if priming else 0.0
+        s0 = base + x0 + offset
+        s1 = (xp - xm) / (2.0 * dt)
+        s2 = (xp - 2.0 * x0 + xm) / (dt * dt)
+        u_ff = spool_voltage(s0, s1, s2, _direction(cs, 0, s0, tol), p)
+        u_raw = u_ff + feedback
+        lo, hi = cp[C_U_MIN], cp[C_U_MAX]
+        u[0] = min(max(u_raw, lo), hi)
+        controlled_raw = u_raw
+    else:
+        lo, hi = -10.0, 10.0
+        for j in range(n):
+            u[j] = hi if j < k - 1 else lo
+            if j != k - 1 and not (priming and j == k):
+                _direction(cs, j, width if j < k - 1 else -width, tol)
+        xm = required_opening(t - dt, k, False, ps, cp, p)
+        x0 = required_opening(t, k, False, ps, cp, p)
+        xp = required_opening(t + dt, k, False, ps, cp, p)
+        direction = _direction(cs, k - 1, x0, tol)
+        u_raw = spool_voltage(x0, (xp - xm) / (2.0 * dt), (xp - 2.0 * x0 + xm) / (dt * dt), direction, p)
+        u_raw += feedback
+        u[k - 1] = min(max(u_raw, lo), hi)
+        controlled_raw = u_raw
+        if priming:
+            xm = required_opening(t - dt, k + 1, True, ps, cp, p)
+            x0 = required_opening(t, k + 1, True, ps, cp, p)
+            xp = required_opening(t + dt, k + 1, True, ps, cp, p)
+            offset = _priming_offset(muscle_p[k], cs[CS_PRIMED_TAUT], cp, p)
+            direction = _direction(cs, k, x0 + offset, tol)
+            u_prime = spool_voltage(
+                x0 + offset, (xp - xm) / (2.0 * dt), (xp - 2.0 * x0 + xm) / (dt * dt), direction, p
+            )
+            u[k] = min(max(u_prime, lo), hi)
+
+    # conditional integration: no integration while saturated in the error's direction
+    windup = (controlled_raw > hi and error > 0.0) or (controlled_raw < lo and error < 0.0)
+    if not (cp[C_ANTI_WINDUP] > 0.5 and windup):
+        cs[CS_INTEGRAL] = integral_next
+    return k, 1 if priming else 0
+
+
+def pack_controller(
+    params: SystemParams,
+    controller: ControllerParams,
+    control_dt_s: float,
+    initial_angle_rad: float,
+    rise_rad: float,
+    period_s: float,
+) -> np.ndarray:
+    controller.validate()
+    cp = np.zeros(N_CTRL)
+    cp[C_KP] = controller.kp_v_per_rad
+    cp[C_KI] = controller.ki_v_per_rad_s
+    cp[C_KTH] = controller.kth
+    cp[C_FILL] = controller.priming_fill_fraction
+    cp[C_DETECT] = controller.priming_detect_pa
+    cp[C_HOLD] = controller.priming_hold_pa
+    cp[C_PGAIN] = controller.priming_gain_per_pa
+    cp[C_ANTI_WINDUP] = 1.0 if controller.anti_windup else 0.0
+    cp[C_DT] = control_dt_s
+    cp[C_REF_INITIAL] = initial_angle_rad
+    cp[C_REF_RISE] = rise_rad
+    cp[C_REF_PERIOD] = period_s
+    lo, hi = L.input_limits(params)
+    cp[C_U_MIN] = lo
+    cp[C_U_MAX] = hi
+    return cp
+
+
+class BaselineController:
+    """Feedforward + PI with orderly recruitment, for the ORV or the MVS, any n >= 2.
+
+    ``model`` is the plant model the controller assumes (the nominal
+    parameters); it never sees the simulated plant's state.
+    """
+
+    def __init__(
+        self,
+        model: SystemParams,
+        controller: ControllerParams,
+        control_dt_s: float,
+        initial_angle_rad: float,
+        rise_rad: float,
+        period_s: float,
+    ) -> None:
+        if model.arm.plant != "arm":
+            raise ValueError("the baseline controller drives the arm plant, not the bench's hanging load")
+        self.model = model
+        self.settings = controller
+        self.n_spools = model.n_spools
+        self._p = L.pack_params(model)
+        self._cp = pack_controller(model, controller, control_dt_s, initial_angle_rad, rise_rad, period_s)
+        self._cs = np.zeros(N_CTRL_STATE_BASE + 2 * self.n_spools)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the integrator and the recruitment memory (a new episode)."""
+        self._cs[:] = 0.0
+        self._cs[CS_STATE] = 1.0
+        # spool targets start where initial_state puts the spools, at rest:
+        # the controlled spool with no hysteresis history (direction 0 acts as
+        # rising, matching the Dahl state h = 0), MVS upper valves vented
+        w = self.model.valve.rated_stroke_m
+        for j in range(self.n_spools):
+            if self.model.valve_type == "mvs" and j > 0:
+                self._cs[CS_TARGET + 2 * j] = -w
+                self._cs[CS_TARGET + 2 * j + 1] = -1.0
+
+    @property
+    def integral(self) -> float:
+        return float(self._cs[CS_INTEGRAL])
+
+    def set_reference(self, initial_angle_rad: float, rise_rad: float, period_s: float) -> None:
+        self._cp[C_REF_INITIAL] = initial_angle_rad
+        self._cp[C_REF_RISE] = rise_rad
+        self._cp[C_REF_PERIOD] = period_s
+
+    def set_kth(self, kth: float) -> None:
+        if not (math.isfinite(kth) and 0.0 < kth <= 1.0):
+            raise ValueError(f"kth must be in (0, 1], got {kth!r}")
+        self._cp[C_KTH] = kth
+
+    def command(
+        self, t: float, angle: float, supply_pressure: float, muscle_pressures: np.ndarray, out: np.ndarray
+    ) -> tuple[int, int]:
+        """Valve commands in volts into ``out``; returns (recruitment state, priming flag)."""
+        return baseline_command(t, angle, supply_pressure, muscle_pressures, self._cp, self._p, self._cs, out)

@@ -1,0 +1,73 @@
+"""The study's metrics (spec section 7), computed from sampled trajectories.
+
+All metrics are functions of control-instant samples, so the fast path, the
+reference path and any policy's roll-out through the environments are scored
+by the same code. Integrals over time use the trapezoidal rule on the control
+grid (1 ms by default).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+DIP_WINDOW_S = 0.15
+
+
+def _window(time: np.ndarray, t_end: float) -> np.ndarray:
+    return time <= t_end + 1e-12
+
+
+def iae(time: np.ndarray, reference: np.ndarray, angle: np.ndarray, t_end: float) -> float:
+    """Integral of |theta_ref - theta| over [0, t_end] (rad s)."""
+    mask = _window(time, t_end)
+    err = np.abs(reference[mask] - angle[mask])
+    return float(np.trapezoid(err, time[mask]))
+
+
+def efficiency(work_j: float, energy_in_j: float) -> float:
+    """eta = W_bundle / E_in (spec section 7); NaN if no energy was delivered."""
+    if not energy_in_j > 0.0:
+        return math.nan
+    return float(work_j / energy_in_j)
+
+
+def recruitment_events(time: np.ndarray, recruitment: np.ndarray) -> list[int]:
+    """Sample indices at which the recruitment state increases."""
+    rec = np.asarray(recruitment)
+    return [int(i) for i in np.nonzero(rec[1:] > rec[:-1])[0] + 1]
+
+
+def recruitment_angles_deg(time, angle, recruitment, t_end: float) -> list[float]:
+    return [
+        math.degrees(float(angle[i])) for i in recruitment_events(time, recruitment) if time[i] <= t_end + 1e-12
+    ]
+
+
+def dip_deg(time, reference, angle, recruitment, t_end: float) -> float | None:
+    """Largest theta_ref - theta (deg) in the 0.15 s after any recruitment; None if none happened."""
+    events = [i for i in recruitment_events(time, recruitment) if time[i] <= t_end + 1e-12]
+    if not events:
+        return None
+    worst = -math.inf
+    for i in events:
+        mask = (time >= time[i] - 1e-12) & (time <= time[i] + DIP_WINDOW_S + 1e-12)
+        worst = max(worst, float(np.max(reference[mask] - angle[mask])))
+    return math.degrees(worst)
+
+
+def tracking_metrics(time, reference, angle, recruitment, work_j, energy_in_j, t_end: float) -> dict:
+    """The study's metrics for one roll-out, as plain Python numbers."""
+    mask = _window(time, t_end)
+    err = reference[mask] - angle[mask]
+    return {
+        "iae": iae(time, reference, angle, t_end),
+        "efficiency": efficiency(work_j, energy_in_j),
+        "recruit_angles_deg": recruitment_angles_deg(time, angle, recruitment, t_end),
+        "dip_deg": dip_deg(time, reference, angle, recruitment, t_end),
+        "max_abs_error_deg": math.degrees(float(np.max(np.abs(err)))),
+        "final_error_deg": math.degrees(float(err[-1])),
+        "work_j": float(work_j),
+        "energy_in_j": float(energy_in_j),
+    }

@@ -1,0 +1,278 @@
+"""Closed-loop and bench simulations: parameters -> model -> integrator -> samples -> metrics.
+
+:func:`simulate_arm` runs the baseline controller on the arm (spec sections
+6 and 8); :func:`simulate_bench` runs the study's bench validation experiment
+(prescribed spool, hanging load, regulated supply). Both use either solver
+behind one switch, ``solver="fast"`` or ``"reference"``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import metrics as M
+from .controller import BaselineController
+from .integrate.fast import FastIntegrator
+from .integrate.reference import ReferenceIntegrator
+from .model import layout as L
+from .model.initial import initial_state
+from .model.system import muscle_pressures
+from .params import ControllerParams, ParameterError, SolverParams, SystemParams, apply_overrides
+from .reference import half_cosine
+
+SOLVERS = ("fast", "reference")
+
+STATUS_NAMES = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}
+
+
+@dataclass(frozen=True)
+class ArmTask:
+    """A half-cosine rise of ``rise_deg`` in ``period_s`` ending at ``final_angle_deg``."""
+
+    rise_deg: float = 20.0
+    tip_mass_kg: float = 2.2
+    period_s: float = 0.5
+    final_angle_deg: float = 0.0
+    hold_s: float = 0.0
+
+    def validate(self) -> ArmTask:
+        for name in ("rise_deg", "tip_mass_kg", "period_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"ArmTask.{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise ParameterError(f"ArmTask.hold_s must be >= 0, got {self.hold_s!r}")
+        if not math.isfinite(self.final_angle_deg):
+            raise ParameterError(f"ArmTask.final_angle_deg must be finite, got {self.final_angle_deg!r}")
+        return self
+
+    @property
+    def initial_angle_rad(self) -> float:
+        return math.radians(self.final_angle_deg - self.rise_deg)
+
+    @property
+    def rise_rad(self) -> float:
+        return math.radians(self.rise_deg)
+
+    @property
+    def duration_s(self) -> float:
+        return self.period_s + self.hold_s
+
+    def reference(self, t: float) -> tuple[float, float, float]:
+        return half_cosine(t, self.initial_angle_rad, self.rise_rad, self.period_s)
+
+    def apply(self, params: SystemParams) -> SystemParams:
+        """The plant for this task: tip mass set, operating range checked."""
+        params = apply_overrides(params, {"arm.tip_mass_kg": float(self.tip_mass_kg)}).validate()
+        params.check_angle_range(self.initial_angle_rad, math.radians(self.final_angle_deg))
+        return params
+
+
+REFERENCE_CASE = ArmTask()
+PAPER_RISES_DEG = (20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
+PAPER_MASSES_KG = (1.0, 1.4, 1.8, 2.2)
+KTH_SWEEP = (1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4)
+QN_SWEEP_LPM = (4.0, 8.0, 16.0, 32.0, 63.0)
+
+
+def condition_grid(
+    rises_deg=PAPER_RISES_DEG, masses_kg=PAPER_MASSES_KG, period_s: float = 0.5
+) -> list[ArmTask]:
+    """The study's parametric grid: every rise x tip mass, each ending at 0 deg."""
+    return [ArmTask(rise_deg=r, tip_mass_kg=m, period_s=period_s) for r in rises_deg for m in masses_kg]
+
+
+def make_integrator(packed: np.ndarray, solver: str, solver_params: SolverParams):
+    if solver == "fast":
+        return FastIntegrator(packed, solver_params.substeps, solver_params.tolerance)
+    if solver == "reference":
+        return ReferenceIntegrator(packed)
+    raise ParameterError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
+
+
+@dataclass
+class Trajectory:
+    """Control-instant samples of one run (SI units)."""
+
+    time: np.ndarray
+    angle: np.ndarray
+    reference: np.ndarray
+    supply_pressure: np.ndarray
+    muscle_pressures: np.ndarray  # (T, n)
+    spool: np.ndarray  # (T, n_spools)
+    command: np.ndarray  # (T, n_spools), the input applied from this instant on
+    recruitment: np.ndarray  # (T,) recruitment state k
+    priming: np.ndarray  # (T,)
+    quad: np.ndarray  # (T, N_QUAD) ledgers
+    states: np.ndarray  # (T, N) full plant state
+
+
+@dataclass
+class RunResult:
+    trajectory: Trajectory
+    metrics: dict
+    valve: str
+    solver: str
+    status: str
+    wall_time_s: float
+    sim_time_s: float
+    info: dict = field(default_factory=dict)
+
+
+def simulate_arm(
+    params: SystemParams,
+    task: ArmTask = REFERENCE_CASE,
+    controller: ControllerParams | None = None,
+    solver: str = "fast",
+    solver_params: SolverParams | None = None,
+    controller_model: SystemParams | None = None,
+) -> RunResult:
+    """Run the baseline controller on the arm for one task; returns samples and the study's metrics.
+
+    ``controller_model`` is the plant model the controller assumes (default:
+    the simulated plant itself, i.e. no model error).
+    """
+    controller = controller or ControllerParams()
+    solver_params = solver_params or SolverParams()
+    solver_params.validate()
+    task.validate()
+    plant = task.apply(params)
+    model = task.apply(controller_model) if controller_model is not None else plant
+    packed = L.pack_params(plant)
+    integrator = make_integrator(packed, solver, solver_params)
+    dt = solver_params.control_dt_s
+    ctrl = BaselineController(model, controller, dt, task.initial_angle_rad, task.rise_rad, task.period_s)
+
+    y, _ = initial_state(plant, task.initial_angle_rad)
+    quad = np.zeros(L.N_QUAD)
+    n, ns = plant.n_units, plant.n_spools
+    steps = int(round(task.duration_s / dt))
+    T = steps + 1
+    out = _allocate(T, n, ns, y.shape[0])
+    pressures = np.zeros(n)
+    u = np.zeros(ns)
+    status = 0
+    started = _time.perf_counter()
+    last = 0
+    for i in range(T):
+        t = i * dt
+        supply = muscle_pressures(y, packed, pressures)
+        k, priming = ctrl.command(t, y[0], supply, pressures, u)
+        _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, packed)
+        last = i
+        if i == steps or status != 0:
+            break
+        status = integrator.advance(y, quad, u, dt)
+    wall = _time.perf_counter() - started
+    traj = _trim(out, last + 1)
+    t_end = min(task.period_s, traj.time[-1])
+    i_end = int(np.searchsorted(traj.time, t_end + 1e-12) - 1)
+    metrics = M.tracking_metrics(
+        traj.time, traj.reference, traj.angle, traj.recruitment,
+        traj.quad[i_end, L.QD_WORK], traj.quad[i_end, L.QD_E_IN], t_end,
+    )
+    metrics["energy_supply_j"] = float(traj.quad[i_end, L.QD_E_SUPPLY])
+    return RunResult(
+        trajectory=traj, metrics=metrics, valve=plant.valve_type, solver=solver,
+        status=STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
+    )
+
+
+def _allocate(T: int, n: int, ns: int, N: int) -> dict:
+    return {
+        "time": np.zeros(T), "angle": np.zeros(T), "reference": np.zeros(T), "supply_pressure": np.zeros(T),
+        "muscle_pressures": np.zeros((T, n)), "spool": np.zeros((T, ns)), "command": np.zeros((T, ns)),
+        "recruitment": np.zeros(T, dtype=np.int64), "priming": np.zeros(T, dtype=np.int64),
+        "quad": np.zeros((T, L.N_QUAD)), "states": np.zeros((T, N)),
+    }
+
+
+def _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, packed) -> None:
+    n = int(packed[L.P_N_UNITS])
+    ns = out["spool"].shape[1]
+    out["time"][i] = t
+    out["angle"][i] = y[0]
+    out["reference"][i] = task.reference(t)[0] if task is not None else 0.0
+    out["supply_pressure"][i] = supply
+    out["muscle_pressures"][i] = pressures
+    out["spool"][i] = y[2 + n:2 + n + ns]
+    out["command"][i] = u
+    out["recruitment"][i] = k
+    out["priming"][i] = priming
+    out["quad"][i] = quad
+    out["states"][i] = y
+
+
+def _trim(out: dict, T: int) -> Trajectory:
+    return Trajectory(**{key: value[:T].copy() for key, value in out.items()})
+
+
+# --------------------------------------------------------------------------
+# Bench validation experiment (spec section 8)
+
+BENCH_SPOOL_SPEED_M_S = 9.25e-4
+
+
+@dataclass(frozen=True)
+class BenchTask:
+    """Constant-speed spool from 'no port sees supply' to all ports fully open, then a hold."""
+
+    spool_speed_m_s: float = BENCH_SPOOL_SPEED_M_S
+    hold_s: float = 1.0
+
+    def duration_s(self, params: SystemParams) -> float:
+        w = params.valve.rated_stroke_m
+        travel = (2 * params.n_units - 1) * w
+        return travel / self.spool_speed_m_s + self.hold_s
+
+
+def simulate_bench(
+    params: SystemParams, task: BenchTask = BenchTask(), solver: str = "fast",
+    solver_params: SolverParams | None = None,
+) -> RunResult:
+    """The bench: the ORV's spool driven at constant speed, a hanging load, a regulated supply."""
+    solver_params = solver_params or SolverParams()
+    solver_params.validate()
+    if params.arm.plant != "hanging_load" or params.valve_type != "orv":
+        raise ParameterError("the bench scenario needs the 'bench' preset (ORV, hanging load)")
+    if not (math.isfinite(task.spool_speed_m_s) and task.spool_speed_m_s > 0):
+        raise ParameterError(f"BenchTask.spool_speed_m_s must be > 0, got {task.spool_speed_m_s!r}")
+    packed = L.pack_params(params, spool_mode=L.SPOOL_PRESCRIBED)
+    integrator = make_integrator(packed, solver, solver_params)
+    dt = solver_params.control_dt_s
+    y, _ = initial_state(params, 0.0, prescribed_spool_velocity=task.spool_speed_m_s)
+    quad = np.zeros(L.N_QUAD)
+    n, ns = params.n_units, params.n_spools
+    steps = int(round(task.duration_s(params) / dt))
+    out = _allocate(steps + 1, n, ns, y.shape[0])
+    pressures = np.zeros(n)
+    u = np.zeros(ns)
+    status = 0
+    last = 0
+    started = _time.perf_counter()
+    for i in range(steps + 1):
+        supply = muscle_pressures(y, packed, pressures)
+        _record(out, i, i * dt, y, quad, supply, pressures, u, 0, 0, None, packed)
+        last = i
+        if i == steps or status != 0:
+            break
+        status = integrator.advance(y, quad, u, dt)
+    wall = _time.perf_counter() - started
+    traj = _trim(out, last + 1)
+    p_m = traj.muscle_pressures
+    metrics = {
+        "supply_min_kpa": float(traj.supply_pressure.min() / 1e3),
+        "final_pressures_kpa": [float(v / 1e3) for v in p_m[-1]],
+        "first_pressurized_s": [
+            float(traj.time[np.argmax(p_m[:, i] > 0.5 * p_m[-1, i])]) if p_m[-1, i] > 0 else None
+            for i in range(n)
+        ],
+    }
+    return RunResult(
+        trajectory=traj, metrics=metrics, valve="orv", solver=solver,
+        status=STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
+    )
