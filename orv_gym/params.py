@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
 
 LPM = 1.0e-3 / 60.0  # one litre per minute in m^3/s
 GRAVITY = 9.81
+# The model refuses bundle strains this close to the ideal muscle's window ends
+# (the braid limit, where V -> 0, and the maximum contraction, where A_eff -> 0).
+STRAIN_MARGIN = 1.0e-3
 
 ValveType = Literal["orv", "mvs"]
 CrossflowRule = Literal["max", "min", "none"]
@@ -28,10 +32,18 @@ class ParameterError(ValueError):
     """A parameter set that the model refuses, with the offending name and value."""
 
 
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
 def _positive(obj: Any, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        if not _is_real(value) or not math.isfinite(value) or value <= 0:
             raise ParameterError(
                 f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}"
             )
@@ -40,7 +52,7 @@ def _positive(obj: Any, *names: str) -> None:
 def _non_negative(obj: Any, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        if not _is_real(value) or not math.isfinite(value) or value < 0:
             raise ParameterError(
                 f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}"
             )
@@ -182,7 +194,7 @@ class ArmParams:
             "gravity_m_s2",
         )
         _non_negative(self, "damping_nms_per_rad")
-        if not math.isfinite(self.bundle_offset_m):
+        if not _is_real(self.bundle_offset_m) or not math.isfinite(self.bundle_offset_m):
             raise ParameterError(f"ArmParams.bundle_offset_m must be finite, got {self.bundle_offset_m!r}")
         if self.inertia_model not in ("rigid", "tip_gravity_only"):
             raise ParameterError(
@@ -293,7 +305,7 @@ class ControllerParams:
     # Priming (not given by the study; docs/model.md): open the primed unit
     # this far (fraction of stroke) until its pressure exceeds
     # priming_detect_pa, then hold it near priming_hold_pa.
-    priming_fill_fraction: float = 0.3
+    priming_fill_fraction: float = 0.1
     priming_detect_pa: float = 10e3
     priming_hold_pa: float = 5e3
     priming_gain_per_pa: float = 2.0e-6  # opening (fraction of stroke) per Pa of hold error
@@ -303,7 +315,7 @@ class ControllerParams:
         _non_negative(self, "kp_v_per_rad", "ki_v_per_rad_s", "priming_gain_per_pa")
         _positive(self, "priming_fill_fraction", "priming_detect_pa")
         _non_negative(self, "priming_hold_pa")
-        if not (isinstance(self.kth, (int, float)) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
+        if not (_is_real(self.kth) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
             raise ParameterError(f"ControllerParams.kth must be in (0, 1], got {self.kth!r}")
         if self.priming_fill_fraction > 1.0:
             raise ParameterError(
@@ -328,7 +340,7 @@ class SolverParams:
 
     def validate(self) -> None:
         _positive(self, "control_dt_s", "tolerance")
-        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
+        if not _is_int(self.substeps) or self.substeps < 1:
             raise ParameterError(f"SolverParams.substeps must be an int >= 1, got {self.substeps!r}")
 
 
@@ -346,10 +358,15 @@ class SystemParams:
     def validate(self) -> SystemParams:
         if self.valve_type not in ("orv", "mvs"):
             raise ParameterError(f"SystemParams.valve_type must be 'orv' or 'mvs', got {self.valve_type!r}")
-        if not isinstance(self.n_units, int) or isinstance(self.n_units, bool) or self.n_units < 2:
+        if not _is_int(self.n_units) or self.n_units < 2:
             raise ParameterError(f"SystemParams.n_units must be an int >= 2, got {self.n_units!r}")
         if self.n_units > 16:
             raise ParameterError(f"SystemParams.n_units must be <= 16, got {self.n_units!r}")
+        for name, kind in (("muscle", MuscleParams), ("valve", ValveParams), ("arm", ArmParams), ("power", PowerUnitParams)):
+            if not isinstance(getattr(self, name), kind):
+                raise ParameterError(
+                    f"SystemParams.{name} must be a {kind.__name__}, got {getattr(self, name)!r}"
+                )
         self.muscle.validate()
         self.valve.validate()
         self.arm.validate()
@@ -369,7 +386,8 @@ class SystemParams:
 
     def check_angle_range(self, angle_min_rad: float, angle_max_rad: float) -> None:
         """Refuse an operating range that leaves the ideal muscle's valid window."""
-        lo, hi = self.muscle.min_contraction_strain, self.muscle.max_contraction_strain
+        lo = self.muscle.min_contraction_strain + STRAIN_MARGIN
+        hi = self.muscle.max_contraction_strain - STRAIN_MARGIN
         for angle in (angle_min_rad, angle_max_rad):
             eps = self.bundle_strain(angle)
             if not (lo < eps < hi):
@@ -446,7 +464,7 @@ def _preset_bench() -> SystemParams:
             plant="hanging_load",
             tip_mass_kg=11.1 / GRAVITY,
             bundle_offset_m=0.0,
-            damping_nms_per_rad=20.0,  # N s/m on the load; see docs/model.md
+            damping_nms_per_rad=100.0,  # N s/m on the load (about half critical); docs/model.md
         ),
         power=PowerUnitParams(
             supply="regulated",

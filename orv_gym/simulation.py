@@ -151,6 +151,10 @@ def simulate_arm(
     quad = np.zeros(L.N_QUAD)
     n, ns = plant.n_units, plant.n_spools
     steps = int(round(task.duration_s / dt))
+    if steps < 2:
+        raise ParameterError(
+            f"ArmTask.period_s + hold_s = {task.duration_s!r} s is shorter than two control periods of {dt!r} s"
+        )
     T = steps + 1
     out = _allocate(T, n, ns, y.shape[0])
     pressures = np.zeros(n)

@@ -809,27 +809,32 @@ def test_non_positive_overrides_are_refused_by_name(field, value):
 
 
 # ---------------------------------------------------------------------------
-# known package defects, kept as executable reproductions (expected to fail
-# until the package is fixed; see the report that came with this file)
+# regressions of defects found while writing these tests
 
 
-@pytest.mark.xfail(reason="system.evaluate clips x_b to the window minus _EPS_MARGIN but reports status 0 there")
-def test_evaluate_near_braid_limit_is_reported_or_exact():
-    """An angle that check_angle_range accepts must be evaluated with its true geometry (or flagged).
-
-    1e-3 strain inside the window, evaluate clips x_b to eps_min + 1e-3 with status 0:
-    the holding muscle of the initial state reads as slack and the arm free-falls.
-    """
+def test_strain_near_the_window_end_is_refused_or_flagged():
+    """Within STRAIN_MARGIN of the braid limit the operating range is refused, and the model flags it."""
     params = preset("default", **{"arm.bundle_offset_m": 0.0})
     mu = params.muscle
     angle = (mu.min_contraction_strain + 5e-4) * mu.rest_length_m / params.arm.lever_m
-    params.check_angle_range(angle, angle)  # accepted
-    y, _ = initial_state(params, angle)
-    dy, _, status = rates(y, L.pack_params(params), [0.0])
-    assert status != 0 or abs(dy[1]) <= 1e-6 * params.arm.gravity_torque_nm / params.arm.inertia_kgm2
+    with pytest.raises(ParameterError, match="window"):
+        params.check_angle_range(angle, angle)
+    ok_angle = (mu.min_contraction_strain + 2e-3) * mu.rest_length_m / params.arm.lever_m
+    y, _ = initial_state(params, ok_angle)
+    y[0] = angle
+    _, _, status = rates(y, L.pack_params(params), [0.0])
+    assert status == 1
 
 
-@pytest.mark.xfail(reason="apply_overrides accepts a non-dataclass for a group; validate() then raises AttributeError")
+def test_numpy_scalars_are_accepted_and_bools_refused():
+    import numpy as np
+
+    assert preset("default", n_units=np.int64(3)).n_units == 3
+    preset("default", **{"arm.tip_mass_kg": np.float32(2.2)})
+    with pytest.raises(ParameterError, match="tip_mass_kg"):
+        preset("default", **{"arm.tip_mass_kg": True})
+
+
 def test_group_replaced_by_non_dataclass_is_a_parameter_error():
     with pytest.raises(ParameterError, match="muscle"):
         preset("default", muscle=5)

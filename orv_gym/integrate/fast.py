@@ -116,50 +116,133 @@ def project_on_stops(y, p):
 
 
 @njit(cache=True)
-def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, piv, work):
+def _factor_w(jac, h, n, ns, wrr, piv, wss):
+    """Factor W = I - gamma h J using its block-triangular structure.
+
+    The spools do not feel the hydraulics (no flow forces in the model), so in
+    the ordering (rest, spools) W = [[W_rr, W_rs], [0, W_ss]] with W_ss
+    block-diagonal, one 3 x 3 block per spool. W_rr (arm, muscles, power
+    unit: n + 5 states) gets a dense LU; each spool block is inverted.
+    """
+    g = GAMMA * h
+    i_s = 2 + n
+    i_g = i_s + 3 * ns
+    nr = n + 5
+    for a in range(nr):
+        ra = a if a < 2 + n else i_g + (a - 2 - n)
+        for b in range(nr):
+            rb = b if b < 2 + n else i_g + (b - 2 - n)
+            wrr[a, b] = -g * jac[ra, rb]
+        wrr[a, a] += 1.0
+    lu_factor(wrr, piv)
+    for j in range(ns):
+        idx0 = i_s + j
+        idx1 = i_s + ns + j
+        idx2 = i_s + 2 * ns + j
+        a00 = 1.0 - g * jac[idx0, idx0]
+        a01 = -g * jac[idx0, idx1]
+        a02 = -g * jac[idx0, idx2]
+        a10 = -g * jac[idx1, idx0]
+        a11 = 1.0 - g * jac[idx1, idx1]
+        a12 = -g * jac[idx1, idx2]
+        a20 = -g * jac[idx2, idx0]
+        a21 = -g * jac[idx2, idx1]
+        a22 = 1.0 - g * jac[idx2, idx2]
+        c00 = a11 * a22 - a12 * a21
+        c01 = a02 * a21 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        det = a00 * c00 + a10 * c01 + a20 * c02
+        inv = 1.0 / det
+        wss[j, 0] = c00 * inv
+        wss[j, 1] = c01 * inv
+        wss[j, 2] = c02 * inv
+        wss[j, 3] = (a12 * a20 - a10 * a22) * inv
+        wss[j, 4] = (a00 * a22 - a02 * a20) * inv
+        wss[j, 5] = (a02 * a10 - a00 * a12) * inv
+        wss[j, 6] = (a10 * a21 - a11 * a20) * inv
+        wss[j, 7] = (a01 * a20 - a00 * a21) * inv
+        wss[j, 8] = (a00 * a11 - a01 * a10) * inv
+
+
+@njit(cache=True)
+def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp):
+    """Solve W x_new = x in place (spool blocks first, then the rest)."""
+    g = GAMMA * h
+    i_s = 2 + n
+    i_g = i_s + 3 * ns
+    nr = n + 5
+    for j in range(ns):
+        idx0 = i_s + j
+        idx1 = i_s + ns + j
+        idx2 = i_s + 2 * ns + j
+        b0 = x[idx0]
+        b1 = x[idx1]
+        b2 = x[idx2]
+        x[idx0] = wss[j, 0] * b0 + wss[j, 1] * b1 + wss[j, 2] * b2
+        x[idx1] = wss[j, 3] * b0 + wss[j, 4] * b1 + wss[j, 5] * b2
+        x[idx2] = wss[j, 6] * b0 + wss[j, 7] * b1 + wss[j, 8] * b2
+    for a in range(nr):
+        ra = a if a < 2 + n else i_g + (a - 2 - n)
+        acc = x[ra]
+        # - W_rs x_s = + gamma h J_rs x_s; only the spool positions couple in
+        for j in range(ns):
+            acc += g * jac[ra, i_s + j] * x[i_s + j]
+        tmp[a] = acc
+    lu_solve(wrr, piv, tmp[:nr])
+    for a in range(nr):
+        ra = a if a < 2 + n else i_g + (a - 2 - n)
+        x[ra] = tmp[a]
+
+
+@njit(cache=True)
+def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, work):
     """One ROS2 step of size h from y: fills k1, k2 (state) and g0, g1 (ledger rates)."""
     N = y.shape[0]
+    n = int(p[L.P_N_UNITS])
+    ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
     status = evaluate(y, u, p, f0, g0, jac, True, h, work)
-    for r in range(N):
-        for c in range(N):
-            jac[r, c] = -GAMMA * h * jac[r, c]
-        jac[r, r] += 1.0
-    lu_factor(jac, piv)
+    _factor_w(jac, h, n, ns, wrr, piv, wss)
     for r in range(N):
         k1[r] = f0[r]
-    lu_solve(jac, piv, k1)
+    _solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp)
     for r in range(N):
         ystage[r] = y[r] + h * k1[r]
+    # want_jac=False leaves jac alone: _solve_w still needs it for k2
     evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
     for r in range(N):
         k2[r] -= 2.0 * k1[r]
-    lu_solve(jac, piv, k2)
+    _solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp)
     return status
 
 
 @njit(cache=True)
-def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, piv):
+def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """Advance state ``y`` and ledgers ``quad`` by ``dt`` with inputs ``u`` held; in place.
 
     Substeps are at most ``h_max`` and adapted below it by the embedded
     first-order estimate ``h/2 (k1 + k2)`` (linearly implicit Euler vs ROS2),
-    measured against ``scale`` (absolute tolerance per state) in the max norm.
-    The spool's fast transient after an input change is where small steps are
-    needed; elsewhere the steps sit at ``h_max``. ``h_first[0]`` carries the
-    first substep size from one control period to the next.
+    filtered through W^-1 and measured against ``scale`` (absolute tolerance
+    per state) in the max norm. The spool's fast transient after an input
+    change is where small steps are needed; elsewhere the steps sit at
+    ``h_max``. ``h_first[0]`` carries the first substep size from one control
+    period to the next.
 
-    Scratch: ``ws`` of length >= :func:`workspace_size`, ``jac`` N x N,
-    ``piv`` int64 of length N. Returns the worst status seen (0 ok, 1 muscle
-    strain out of range, 2 non-finite state) and the number of substeps taken.
+    Scratch: ``ws`` of length >= :func:`workspace_size`, ``jac`` N x N, ``wrr``
+    (n+5) x (n+5), ``piv`` int64 of length n+5, ``wss`` (n_spools, 9).
+    Returns (worst status seen: 0 ok, 1 muscle strain out of range, 2
+    non-finite state; number of substeps taken).
     """
     N = y.shape[0]
+    n = int(p[L.P_N_UNITS])
+    ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
     f0 = ws[0:N]
     k1 = ws[N:2 * N]
     k2 = ws[2 * N:3 * N]
     ystage = ws[3 * N:4 * N]
-    g0 = ws[4 * N:4 * N + L.N_QUAD]
-    g1 = ws[4 * N + L.N_QUAD:4 * N + 2 * L.N_QUAD]
-    work = ws[4 * N + 2 * L.N_QUAD:]
+    tmp = ws[4 * N:5 * N]
+    g0 = ws[5 * N:5 * N + L.N_QUAD]
+    g1 = ws[5 * N + L.N_QUAD:5 * N + 2 * L.N_QUAD]
+    work = ws[5 * N + 2 * L.N_QUAD:]
     h_min = dt * 1e-6
     status = 0
     t = 0.0
@@ -168,12 +251,12 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, piv):
     steps = 0
     while t < dt * (1.0 - 1e-12):
         h = min(h, dt - t)
-        st = _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, piv, work)
+        st = _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, work)
         # Shampine's filtered estimate W^-1 (y_ros2 - y_euler): stiff components
         # whose local errors the L-stable step damps at once do not shrink h
         for r in range(N):
             ystage[r] = 0.5 * h * (k1[r] + k2[r])
-        lu_solve(jac, piv, ystage)
+        _solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp)
         err = 0.0
         for r in range(N):
             e = abs(ystage[r]) / scale[r]
@@ -204,7 +287,7 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, piv):
 
 def workspace_size(n_units: int, n_spools: int) -> int:
     N = L.state_size(n_units, n_spools)
-    return 4 * N + 2 * L.N_QUAD + work_size(n_units)
+    return 5 * N + 2 * L.N_QUAD + work_size(n_units)
 
 
 def error_scale(packed_params: np.ndarray, tolerance: float = 1.0) -> np.ndarray:
@@ -254,7 +337,9 @@ class FastIntegrator:
         N = L.state_size(n, ns)
         self._ws = np.zeros(workspace_size(n, ns))
         self._jac = np.zeros((N, N))
-        self._piv = np.zeros(N, dtype=np.int64)
+        self._wrr = np.zeros((n + 5, n + 5))
+        self._piv = np.zeros(n + 5, dtype=np.int64)
+        self._wss = np.zeros((ns, 9))
         self._scale = error_scale(packed_params, tolerance)
         self._h_first = np.array([np.inf])
         self.substeps_taken = 0
@@ -266,7 +351,7 @@ class FastIntegrator:
     def advance(self, y: np.ndarray, quad: np.ndarray, u: np.ndarray, dt: float) -> int:
         status, steps = advance(
             y, quad, u, dt, dt / self.substeps, self._h_first, self.params, self._scale,
-            self._ws, self._jac, self._piv,
+            self._ws, self._jac, self._wrr, self._piv, self._wss,
         )
         self.substeps_taken += steps
         return status

@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..params import STRAIN_MARGIN
 from . import layout as L
 from .arm import bundle_contraction, load_torque, load_torque_slope
 from .muscle import active_area, active_area_slope, volume
@@ -38,9 +39,9 @@ from .valves import (
 STATUS_OK = 0
 STATUS_STRAIN_OUT_OF_RANGE = 1
 
-# margin (in strain) kept from the window's ends when evaluating the muscle
-# outside its valid range, so the failure is reported rather than a NaN
-_EPS_MARGIN = 1e-3
+# margin (in strain) kept from the window's ends: outside it the model reports
+# the failure and evaluates the muscle at the margin, rather than return a NaN
+_EPS_MARGIN = STRAIN_MARGIN
 
 # work-array layout: per-muscle rows of length n, then an n x n block
 _W_P, _W_DPDM, _W_DPDQ, _W_Q, _W_S, _W_DS, _W_R, _W_DR = 0, 1, 2, 3, 4, 5, 6, 7
@@ -108,15 +109,15 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     status = STATUS_OK
     x_lo = (p[L.P_EPS_MIN] + _EPS_MARGIN) * l0
     x_hi = (p[L.P_EPS_MAX] - _EPS_MARGIN) * l0
-    if not (p[L.P_EPS_MIN] * l0 < xb < p[L.P_EPS_MAX] * l0):
-        status = STATUS_STRAIN_OUT_OF_RANGE
     dxb_dq = lever
     if xb < x_lo:
         xb = x_lo
         dxb_dq = 0.0
+        status = STATUS_STRAIN_OUT_OF_RANGE
     elif xb > x_hi:
         xb = x_hi
         dxb_dq = 0.0
+        status = STATUS_STRAIN_OUT_OF_RANGE
     Vb = volume(xb, l0, r0, a, b)
     Ab = active_area(xb, l0, r0, a, b)
 
