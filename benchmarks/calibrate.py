@@ -262,7 +262,7 @@ def markdown(rows: list[dict], windows: list[dict], dflt: dict, meta: dict) -> s
         "recruitment = every change of the recruitment state as state@time (s); a dip/over window "
         "shorter than 0.15 s (recruitment near the end of the rise) is flagged `(w=...)`; IAE in rad s over the 0.5 s rise; eff = W_bundle / E_in; "
         "45/2.2, 45/1.0 = status of those grid tasks; study? = recruit within 1 deg of -13, "
-        "dip in [1, 3] deg and a dip.",
+        "dip in [1, 3] deg over a full 0.15 s window, and a dip.",
         "",
         "| | valve | inertia | dp_N (kPa) | rule | x_b0 (mm) | status | recruit (deg) | dip (deg) | "
         "over (deg) | shape | over rise (deg) | recruitment | IAE (rad s) | max abs err (deg) | eff | "
@@ -332,6 +332,7 @@ def atomic_write(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be read by others
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -336,7 +336,7 @@ class SolverParams:
 
     control_dt_s: float = 1.0e-3
     substeps: int = 4
-    tolerance: float = 3.0
+    tolerance: float = 1.0
 
     def validate(self) -> None:
         _positive(self, "control_dt_s", "tolerance")

@@ -40,11 +40,10 @@ def accumulator_balance_error(params, result) -> tuple[float, float]:
     return float(np.max(np.abs((gas - gas[0]) - ledger))), float(tr.quad[-1, L.QD_V_PUMP])
 
 
-# The fast path integrates the ledgers with the trapezoidal rule on its stage
-# values (not with the Rosenbrock combination of the state), so its balance
-# holds to the solver's tolerance, about 1e-3 of the throughput; the reference
-# path's balance (tests/test_solvers.py) holds to 1e-6.
-FAST_BALANCE_TOLERANCE = 2e-3
+# The fast path integrates the volume ledgers with the same Rosenbrock stages
+# as the muscle volumes, so its balance holds to rounding; the reference path
+# (tests/test_solvers.py) holds it to its tolerance, 1e-6 of the throughput.
+FAST_BALANCE_TOLERANCE = 1e-9
 
 
 def test_fluid_volume_is_conserved(run):

@@ -11,8 +11,9 @@ It is L-stable with the exact Jacobian, and second order for *any* W (a
 W-method). The second property is what we lean on: the Jacobian is analytic
 and exact except that a slack muscle about to turn taut is linearized as taut
 (``lookahead``), which keeps the step stable across the slack/taut kink, and
-the ledger (quadrature) rows are left out of W, which reduces their update to
-``q += h/2 (g(y_n) + g(y_n + h k1))``. One LU of the small dense W per
+the energy-ledger rows are left out of W, which reduces their update to
+``q += h/2 (g(y_n) + g(y_n + h k1))``; the volume ledgers keep their Jacobian
+rows, so fluid volume is conserved to rounding. One LU of the small dense W per
 substep, two right-hand-side evaluations, no Newton iteration.
 
 After each substep, coordinates that crossed a mechanical stop are projected
@@ -27,7 +28,10 @@ import numpy as np
 from numba import njit
 
 from ..model import layout as L
-from ..model.system import evaluate, work_size
+from ..model.arm import bundle_contraction
+from ..model.muscle import active_area, volume
+from ..model.system import N_LEDGER_ROWS, evaluate, ledger_jacobian_offset, work_size
+from ..params import STRAIN_MARGIN
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
@@ -166,15 +170,14 @@ def _factor_w(jac, h, n, ns, wrr, piv, wss):
 
 @njit(cache=True)
 def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp):
-    """Solve W x_new = x in place (spool blocks first, then the rest)."""
+    """Solve W x_new = x in place: spool blocks first, then the rest (LU written out)."""
     g = GAMMA * h
     i_s = 2 + n
-    i_g = i_s + 3 * ns
     nr = n + 5
     for j in range(ns):
         idx0 = i_s + j
-        idx1 = i_s + ns + j
-        idx2 = i_s + 2 * ns + j
+        idx1 = idx0 + ns
+        idx2 = idx1 + ns
         b0 = x[idx0]
         b1 = x[idx1]
         b2 = x[idx2]
@@ -182,16 +185,63 @@ def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp):
         x[idx1] = wss[j, 3] * b0 + wss[j, 4] * b1 + wss[j, 5] * b2
         x[idx2] = wss[j, 6] * b0 + wss[j, 7] * b1 + wss[j, 8] * b2
     for a in range(nr):
-        ra = a if a < 2 + n else i_g + (a - 2 - n)
+        ra = a if a < i_s else a + 3 * ns
         acc = x[ra]
         # - W_rs x_s = + gamma h J_rs x_s; only the spool positions couple in
         for j in range(ns):
             acc += g * jac[ra, i_s + j] * x[i_s + j]
         tmp[a] = acc
-    lu_solve(wrr, piv, tmp[:nr])
+    for k in range(nr):
+        pk = piv[k]
+        if pk != k:
+            t = tmp[k]
+            tmp[k] = tmp[pk]
+            tmp[pk] = t
+    for r in range(1, nr):
+        acc = tmp[r]
+        for c in range(r):
+            acc -= wrr[r, c] * tmp[c]
+        tmp[r] = acc
+    for r in range(nr - 1, -1, -1):
+        acc = tmp[r]
+        for c in range(r + 1, nr):
+            acc -= wrr[r, c] * tmp[c]
+        tmp[r] = acc / wrr[r, r]
     for a in range(nr):
-        ra = a if a < 2 + n else i_g + (a - 2 - n)
+        ra = a if a < i_s else a + 3 * ns
         x[ra] = tmp[a]
+
+
+@njit(cache=True)
+def _error_norm(y, e, p, scale, n):
+    """Max-norm of the (filtered) local error estimate ``e`` against ``scale``.
+
+    A taut muscle's fluid volume is judged by the pressure error it implies,
+    dP = (K/m) dm + (dP/dq) dq, against ``scale[m_i]`` read as a pressure (Pa):
+    a fluid-volume error that moves with the bundle (the slow manifold) is an
+    angle error, already judged as such, not a pressure error. A slack
+    muscle's volume is judged as volume, against ``scale[N]`` (m^3).
+    """
+    N = y.shape[0]
+    l0 = p[L.P_L0]
+    xb = bundle_contraction(y[0], p[L.P_XB0], p[L.P_LEVER])
+    xb = min(max(xb, (p[L.P_EPS_MIN] + STRAIN_MARGIN) * l0), (p[L.P_EPS_MAX] - STRAIN_MARGIN) * l0)
+    vb = volume(xb, l0, p[L.P_R0], p[L.P_A], p[L.P_B])
+    ab = active_area(xb, l0, p[L.P_R0], p[L.P_A], p[L.P_B])
+    bulk = p[L.P_K]
+    err = 0.0
+    for r in range(N):
+        if 2 <= r < 2 + n:
+            m = y[r]
+            if m > vb:
+                e_r = abs(bulk / m * e[r] - bulk * ab / vb * p[L.P_LEVER] * e[0]) / scale[r]
+            else:
+                e_r = abs(e[r]) / scale[N]
+        else:
+            e_r = abs(e[r]) / scale[r]
+        if not (e_r <= err):  # also catches NaN
+            err = e_r
+    return err
 
 
 @njit(cache=True)
@@ -257,20 +307,32 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
         for r in range(N):
             ystage[r] = 0.5 * h * (k1[r] + k2[r])
         _solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp)
-        err = 0.0
-        for r in range(N):
-            e = abs(ystage[r]) / scale[r]
-            if not (e <= err):  # also catches NaN
-                err = e
+        err = _error_norm(y, ystage, p, scale, n)
         if err > 1.0 and h > h_min:
             h = max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
             continue
         if st > status:
             status = st
+        for r in range(L.N_QUAD):
+            if not (L.QD_V_SUPPLY <= r < L.QD_V_SUPPLY + N_LEDGER_ROWS):
+                quad[r] += 0.5 * h * (g0[r] + g1[r])
+        # the volume ledgers take the same Rosenbrock stages as the state, their
+        # Jacobian rows included, so that sum(m) - V_supply + V_vent and
+        # V_gas - V_supply + V_pump - V_relief are conserved to rounding
+        o_lj = ledger_jacobian_offset(n)
+        gh = GAMMA * h
+        for r in range(N_LEDGER_ROWS):
+            row = o_lj + r * N
+            d1 = 0.0
+            d2 = 0.0
+            for c in range(N):
+                d1 += work[row + c] * k1[c]
+                d2 += work[row + c] * k2[c]
+            kl1 = g0[L.QD_V_SUPPLY + r] + gh * d1
+            kl2 = g1[L.QD_V_SUPPLY + r] - 2.0 * kl1 + gh * d2
+            quad[L.QD_V_SUPPLY + r] += h * (1.5 * kl1 + 0.5 * kl2)
         for r in range(N):
             y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
-        for r in range(L.N_QUAD):
-            quad[r] += 0.5 * h * (g0[r] + g1[r])
         project_on_stops(y, p)
         t += h
         steps += 1
@@ -294,23 +356,27 @@ def error_scale(packed_params: np.ndarray, tolerance: float = 1.0) -> np.ndarray
     """Absolute tolerance per state for the substep control (times ``tolerance``).
 
     Each scale is a physically small amount of its quantity: 1e-6 rad of arm
-    angle, 0.2 kPa of muscle pressure (as fluid volume), 1e-4 of the spool
-    stroke, and so on (docs/model.md).
+    angle, 0.2 kPa of a taut muscle's pressure, 1e-3 of the stroke, and so on
+    (docs/model.md). The vector has one entry more than the state: the scale
+    for a slack muscle's fluid volume, 1e-4 of its rest volume (m^3).
     """
     p = packed_params
     n = int(p[L.P_N_UNITS])
     ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
     sl = L.state_slices(n, ns)
-    scale = np.empty(L.state_size(n, ns))
+    scale = np.empty(L.state_size(n, ns) + 1)
     hanging = int(p[L.P_PLANT]) == L.PLANT_HANGING
     angle_tol = 1e-8 if hanging else 1e-6  # m of load travel, rad of arm angle
     scale[sl["angle"]] = angle_tol
     scale[sl["rate"]] = angle_tol * 100.0
     rest_volume = np.pi * p[L.P_R0] ** 2 * p[L.P_L0]
-    scale[sl["fluid_volume"]] = rest_volume * 200.0 / p[L.P_K]
+    scale[sl["fluid_volume"]] = 200.0  # Pa, for taut muscles
+    scale[-1] = 1e-4 * rest_volume  # m^3, for slack muscles
     x_max = p[L.P_XMAX]
-    scale[sl["spool"]] = 1e-4 * x_max
-    scale[sl["spool_velocity"]] = 1e-4 * x_max * p[L.P_WV]
+    # the spool's own error matters through the flows it meters, which the
+    # pressure and angle scales already judge; 1e-3 of the stroke is enough
+    scale[sl["spool"]] = 1e-3 * x_max
+    scale[sl["spool_velocity"]] = 1e-3 * x_max * p[L.P_WV]
     scale[sl["hysteresis"]] = 1e-3
     scale[sl["gas_volume"]] = 1e-4 * p[L.P_VSI]
     scale[sl["pump_speed"]] = 1e-2

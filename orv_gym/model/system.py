@@ -46,11 +46,22 @@ _EPS_MARGIN = STRAIN_MARGIN
 # work-array layout: per-muscle rows of length n, then an n x n block
 _W_P, _W_DPDM, _W_DPDQ, _W_Q, _W_S, _W_DS, _W_R, _W_DR = 0, 1, 2, 3, 4, 5, 6, 7
 _W_QS, _W_QR, _W_DQSDP, _W_DQSDS, _W_DQDPS, _W_DQDS, _W_TAUT = 8, 9, 10, 11, 12, 13, 14
-_W_ROWS = 15
+_W_DQRDP, _W_DQRDS = 15, 16
+_W_ROWS = 17
+# after the rows and the n x n block: the Jacobian rows of the volume ledgers
+# (supply outflow, vented, pumped, relieved), N entries each, so that the fast
+# path can integrate them consistently with the muscle volumes
+N_LEDGER_ROWS = 4
+
+
+@njit(cache=True)
+def ledger_jacobian_offset(n_units):
+    return _W_ROWS * n_units + n_units * n_units
 
 
 def work_size(n_units: int) -> int:
-    return _W_ROWS * n_units + n_units * n_units
+    state_max = 4 * n_units + 5  # the MVS's state size, the larger of the two
+    return ledger_jacobian_offset(n_units) + N_LEDGER_ROWS * state_max
 
 
 @njit(cache=True)
@@ -85,22 +96,26 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     dp_tr = p[L.P_DP_TR]
     rule = int(p[L.P_XF_RULE])
 
-    P = work[_W_P * n:(_W_P + 1) * n]
-    dPdm = work[_W_DPDM * n:(_W_DPDM + 1) * n]
-    dPdq = work[_W_DPDQ * n:(_W_DPDQ + 1) * n]
-    Q = work[_W_Q * n:(_W_Q + 1) * n]
-    S = work[_W_S * n:(_W_S + 1) * n]
-    dS = work[_W_DS * n:(_W_DS + 1) * n]
-    R = work[_W_R * n:(_W_R + 1) * n]
-    dR = work[_W_DR * n:(_W_DR + 1) * n]
-    Qs = work[_W_QS * n:(_W_QS + 1) * n]
-    Qr = work[_W_QR * n:(_W_QR + 1) * n]
-    dQsdP = work[_W_DQSDP * n:(_W_DQSDP + 1) * n]
-    dQsds = work[_W_DQSDS * n:(_W_DQSDS + 1) * n]
-    dQdPs = work[_W_DQDPS * n:(_W_DQDPS + 1) * n]
-    dQds = work[_W_DQDS * n:(_W_DQDS + 1) * n]
-    taut = work[_W_TAUT * n:(_W_TAUT + 1) * n]
-    dQdP = work[_W_ROWS * n:_W_ROWS * n + n * n]  # row-major n x n
+    # per-muscle scratch rows in ``work`` (offsets, not views: cheaper in the hot loop)
+    o_P = _W_P * n
+    o_dPdm = _W_DPDM * n
+    o_dPdq = _W_DPDQ * n
+    o_Q = _W_Q * n
+    o_S = _W_S * n
+    o_dS = _W_DS * n
+    o_R = _W_R * n
+    o_dR = _W_DR * n
+    o_Qs = _W_QS * n
+    o_Qr = _W_QR * n
+    o_dQsdP = _W_DQSDP * n
+    o_dQsds = _W_DQSDS * n
+    o_dQdPs = _W_DQDPS * n
+    o_dQds = _W_DQDS * n
+    o_taut = _W_TAUT * n
+    o_dQdP = _W_ROWS * n
+    o_dQrdP = _W_DQRDP * n
+    o_dQrds = _W_DQRDS * n
+    o_LJ = _W_ROWS * n + n * n
 
     # --- bundle geometry ---------------------------------------------------
     q = y[0]
@@ -126,66 +141,68 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     for i in range(n):
         m = y[i_m + i]
         if m > Vb:
-            P[i] = bulk * math.log(m / Vb)
-            dPdm[i] = bulk / m
-            dPdq[i] = -bulk * Ab / Vb * dxb_dq
-            taut[i] = 1.0
+            work[o_P + i] = bulk * math.log(m / Vb)
+            work[o_dPdm + i] = bulk / m
+            work[o_dPdq + i] = -bulk * Ab / Vb * dxb_dq
+            work[o_taut + i] = 1.0
         else:
-            P[i] = 0.0
-            dPdm[i] = 0.0
-            dPdq[i] = 0.0
-            taut[i] = 0.0
-        sumP += P[i]
+            work[o_P + i] = 0.0
+            work[o_dPdm + i] = 0.0
+            work[o_dPdq + i] = 0.0
+            work[o_taut + i] = 0.0
+        sumP += work[o_P + i]
 
     Ps = supply_pressure(y[i_g], p[L.P_PSI], p[L.P_VSI], p[L.P_PATM], p[L.P_GAS_ABS] > 0.5)
     dPs_dVg = supply_pressure_slope(y[i_g], p[L.P_PSI], p[L.P_VSI], p[L.P_PATM], p[L.P_GAS_ABS] > 0.5)
 
     # --- port flows ----------------------------------------------------------
     for k in range(n * n):
-        dQdP[k] = 0.0
+        work[o_dQdP + k] = 0.0
     for i in range(n):
         if orv:
-            S[i], dS[i], R[i], dR[i] = orv_port_openings(y[i_s], i, width)
+            work[o_S + i], work[o_dS + i], work[o_R + i], work[o_dR + i] = orv_port_openings(y[i_s], i, width)
         else:
-            S[i], dS[i], R[i], dR[i] = mvs_openings(y[i_s + i], width)
-        gs = orifice_g(Ps - P[i], dp_tr)
-        gs1 = orifice_g_slope(Ps - P[i], dp_tr)
-        gr = orifice_g(P[i], dp_tr)
-        gr1 = orifice_g_slope(P[i], dp_tr)
-        Qs[i] = cv * S[i] * gs
-        Qr[i] = cv * R[i] * gr
-        Q[i] = Qs[i] - Qr[i]
-        dQsdP[i] = -cv * S[i] * gs1
-        dQsds[i] = cv * dS[i] * gs
-        dQdP[i * n + i] = dQsdP[i] - cv * R[i] * gr1
-        dQdPs[i] = cv * S[i] * gs1
-        dQds[i] = dQsds[i] - cv * dR[i] * gr
+            work[o_S + i], work[o_dS + i], work[o_R + i], work[o_dR + i] = mvs_openings(y[i_s + i], width)
+        gs = orifice_g(Ps - work[o_P + i], dp_tr)
+        gs1 = orifice_g_slope(Ps - work[o_P + i], dp_tr)
+        gr = orifice_g(work[o_P + i], dp_tr)
+        gr1 = orifice_g_slope(work[o_P + i], dp_tr)
+        work[o_Qs + i] = cv * work[o_S + i] * gs
+        work[o_Qr + i] = cv * work[o_R + i] * gr
+        work[o_Q + i] = work[o_Qs + i] - work[o_Qr + i]
+        work[o_dQsdP + i] = -cv * work[o_S + i] * gs1
+        work[o_dQsds + i] = cv * work[o_dS + i] * gs
+        work[o_dQdP + i * n + i] = work[o_dQsdP + i] - cv * work[o_R + i] * gr1
+        work[o_dQdPs + i] = cv * work[o_S + i] * gs1
+        work[o_dQds + i] = work[o_dQsds + i] - cv * work[o_dR + i] * gr
+        work[o_dQrdP + i] = cv * work[o_R + i] * gr1
+        work[o_dQrds + i] = cv * work[o_dR + i] * gr
 
     if orv and rule != L.RULE_NONE:
         for i in range(n):
             for j in range(i + 1, n):
                 for chamber in range(2):
                     if chamber == 0:
-                        c, dci, dcj = crossflow_opening(S[i], S[j], rule)
-                        dc_ds = dci * dS[i] + dcj * dS[j]
+                        c, dci, dcj = crossflow_opening(work[o_S + i], work[o_S + j], rule)
+                        dc_ds = dci * work[o_dS + i] + dcj * work[o_dS + j]
                     else:
-                        c, dci, dcj = crossflow_opening(R[i], R[j], rule)
-                        dc_ds = dci * dR[i] + dcj * dR[j]
+                        c, dci, dcj = crossflow_opening(work[o_R + i], work[o_R + j], rule)
+                        dc_ds = dci * work[o_dR + i] + dcj * work[o_dR + j]
                     if c > 0.0:
-                        gx = orifice_g(P[i] - P[j], dp_tr)
-                        gx1 = cv * c * orifice_g_slope(P[i] - P[j], dp_tr)
+                        gx = orifice_g(work[o_P + i] - work[o_P + j], dp_tr)
+                        gx1 = cv * c * orifice_g_slope(work[o_P + i] - work[o_P + j], dp_tr)
                         qc = cv * c * gx
-                        Q[i] -= qc
-                        Q[j] += qc
-                        dQdP[i * n + i] -= gx1
-                        dQdP[i * n + j] += gx1
-                        dQdP[j * n + i] += gx1
-                        dQdP[j * n + j] -= gx1
-                        dQds[i] -= cv * dc_ds * gx
-                        dQds[j] += cv * dc_ds * gx
+                        work[o_Q + i] -= qc
+                        work[o_Q + j] += qc
+                        work[o_dQdP + i * n + i] -= gx1
+                        work[o_dQdP + i * n + j] += gx1
+                        work[o_dQdP + j * n + i] += gx1
+                        work[o_dQdP + j * n + j] -= gx1
+                        work[o_dQds + i] -= cv * dc_ds * gx
+                        work[o_dQds + j] += cv * dc_ds * gx
 
     for i in range(n):
-        dy[i_m + i] = Q[i]
+        dy[i_m + i] = work[o_Q + i]
 
     # --- arm (or hanging load) -------------------------------------------------
     inertia = p[L.P_INERTIA]
@@ -237,8 +254,8 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     q_out = 0.0
     q_vent = 0.0
     for i in range(n):
-        q_out += Qs[i]
-        q_vent += Qr[i]
+        q_out += work[o_Qs + i]
+        q_vent += work[o_Qr + i]
     pump = int(p[L.P_SUPPLY]) == L.SUPPLY_PUMP
     if pump:
         q_in = p[L.P_DP] * y[i_w]
@@ -259,7 +276,7 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     xb_rate = dy[0] * dxb_dq
     volume_rate = 0.0
     for i in range(n):
-        volume_rate += Ab * xb_rate if taut[i] > 0.5 else Q[i]
+        volume_rate += Ab * xb_rate if work[o_taut + i] > 0.5 else work[o_Q + i]
     quad_rate[L.QD_WORK] = force * xb_rate
     quad_rate[L.QD_E_IN] = Ps * volume_rate
     quad_rate[L.QD_E_SUPPLY] = Ps * q_out
@@ -279,30 +296,30 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
             jac[r, c] = 0.0
     if lookahead > 0.0:
         for i in range(n):
-            if taut[i] < 0.5 and y[i_m + i] + 2.0 * lookahead * max(Q[i], 0.0) > Vb:
-                dPdm[i] = bulk / Vb
-                dPdq[i] = -bulk * Ab / Vb * dxb_dq
+            if work[o_taut + i] < 0.5 and y[i_m + i] + 2.0 * lookahead * max(work[o_Q + i], 0.0) > Vb:
+                work[o_dPdm + i] = bulk / Vb
+                work[o_dPdq + i] = -bulk * Ab / Vb * dxb_dq
     for i in range(n):
         row = i_m + i
         dq_sum = 0.0
         for j in range(n):
-            d = dQdP[i * n + j]
-            jac[row, i_m + j] = d * dPdm[j]
-            dq_sum += d * dPdq[j]
+            d = work[o_dQdP + i * n + j]
+            jac[row, i_m + j] = d * work[o_dPdm + j]
+            dq_sum += d * work[o_dPdq + j]
         jac[row, 0] = dq_sum
-        jac[row, i_g] = dQdPs[i] * dPs_dVg
+        jac[row, i_g] = work[o_dQdPs + i] * dPs_dVg
         if orv:
-            jac[row, i_s] = dQds[i]
+            jac[row, i_s] = work[o_dQds + i]
         else:
-            jac[row, i_s + i] = dQds[i]
+            jac[row, i_s + i] = work[o_dQds + i]
 
     if not load_pinned:
         jac[0, 1] = 1.0
         dA = active_area_slope(xb, l0, r0, a, b) * dxb_dq
         sum_dPdq = 0.0
         for j in range(n):
-            jac[1, i_m + j] = Ab * lever * dPdm[j] / inertia
-            sum_dPdq += dPdq[j]
+            jac[1, i_m + j] = Ab * lever * work[o_dPdm + j] / inertia
+            sum_dPdq += work[o_dPdq + j]
         jac[1, 0] = (
             dA * sumP * lever + Ab * lever * sum_dPdq - load_torque_slope(q, p[L.P_GRAV_AMP], hanging)
         ) / inertia
@@ -328,14 +345,36 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
 
     dqdps_sum = 0.0
     for i in range(n):
-        jac[i_g, i_m + i] = dQsdP[i] * dPdm[i]
-        jac[i_g, 0] += dQsdP[i] * dPdq[i]
-        dqdps_sum += dQdPs[i]
+        jac[i_g, i_m + i] = work[o_dQsdP + i] * work[o_dPdm + i]
+        jac[i_g, 0] += work[o_dQsdP + i] * work[o_dPdq + i]
+        dqdps_sum += work[o_dQdPs + i]
         if orv:
-            jac[i_g, i_s] += dQsds[i]
+            jac[i_g, i_s] += work[o_dQsds + i]
         else:
-            jac[i_g, i_s + i] = dQsds[i]
+            jac[i_g, i_s + i] = work[o_dQsds + i]
     jac[i_g, i_g] = (dqdps_sum - inflow_slope + relief_slope) * dPs_dVg
+
+    # ledger rows: d(sum Qs)/dy, d(sum Qr)/dy, d(q_in)/dy, d(q_relief)/dy
+    for k in range(N_LEDGER_ROWS * N):
+        work[o_LJ + k] = 0.0
+    o_sup = o_LJ
+    o_ven = o_LJ + N
+    o_pum = o_LJ + 2 * N
+    o_rel = o_LJ + 3 * N
+    for i in range(n):
+        work[o_sup + i_m + i] = work[o_dQsdP + i] * work[o_dPdm + i]
+        work[o_sup + 0] += work[o_dQsdP + i] * work[o_dPdq + i]
+        work[o_ven + i_m + i] = work[o_dQrdP + i] * work[o_dPdm + i]
+        work[o_ven + 0] += work[o_dQrdP + i] * work[o_dPdq + i]
+        col = i_s if orv else i_s + i
+        work[o_sup + col] += work[o_dQsds + i]
+        work[o_ven + col] += work[o_dQrds + i]
+    work[o_sup + i_g] = dqdps_sum * dPs_dVg
+    if pump:
+        work[o_pum + i_w] = p[L.P_DP]
+    else:
+        work[o_pum + i_g] = inflow_slope * dPs_dVg
+    work[o_rel + i_g] = relief_slope * dPs_dVg
     if pump:
         jac[i_g, i_w] = -p[L.P_DP]
         jac[i_w, i_i] = p[L.P_KM] / p[L.P_JP]
