@@ -1,0 +1,138 @@
+"""The study's feedforward + PI baseline as a Stable-Baselines3-style policy.
+
+``BaselinePolicy.predict`` has SB3's signature, so
+``stable_baselines3.common.evaluation.evaluate_policy`` (and ``evaluate.py``)
+score it exactly like a trained model, on ``ORVArm-v0`` / ``MVSArm-v0`` in
+``action_mode="direct"``. It reads only the observation (sensors, reference,
+task) and keeps the controller's memory (PI integral, recruitment and
+priming memory, hysteresis-compensation direction) in the recurrent ``state``
+that SB3 threads through ``predict``, reset where ``episode_start`` is set.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from orv_gym.controller import (
+    C_DT,
+    C_REF_INITIAL,
+    C_REF_PERIOD,
+    C_REF_RISE,
+    BaselineController,
+    baseline_command,
+)
+from orv_gym.envs import kernel as K
+from orv_gym.model import layout as L
+from orv_gym.params import ControllerParams, SystemParams
+from orv_gym.simulation import ArmTask
+
+
+class BaselinePolicy:
+    """Feedforward + PI with orderly recruitment, acting through the env's direct action mode.
+
+    Build it from the environment it will act in (``BaselinePolicy.from_env``)
+    so that it knows the nominal plant model and the observation layout; it
+    assumes no model error beyond what the env randomizes.
+    """
+
+    def __init__(self, nominal: SystemParams, agent_dt: float, n_preview: int, kth: float = 1.0) -> None:
+        self.nominal = nominal
+        self.agent_dt = float(agent_dt)
+        self.n_preview = int(n_preview)
+        self.kth = float(kth)
+        self.n_units = nominal.n_units
+        self.n_spools = nominal.n_spools
+        self.u_lo, self.u_hi = L.input_limits(nominal)
+        self._template = BaselineController(nominal, ControllerParams(kth=kth), agent_dt, -0.3, 0.3, 0.5)
+        self._cp = self._template._cp.copy()
+        self._cp[C_DT] = self.agent_dt
+        self.state_size = self._template._cs.shape[0]
+        self._models: dict[float, np.ndarray] = {}
+        self._u = np.zeros(self.n_spools)
+        self._pressures = np.zeros(self.n_units)
+        # observation indices (see the env docstring)
+        P = self.n_preview
+        self._i_angle = 2
+        self._i_task = 6 + P
+        self._i_supply = self._i_task + 4
+        self._i_pressures = self._i_supply + 1
+        self._i_phase = self._i_pressures + self.n_units + self.n_spools + 2
+        self.obs_size = self._i_phase + 1
+
+    @classmethod
+    def from_env(cls, env: Any) -> "BaselinePolicy":
+        base = env.unwrapped
+        if getattr(base, "action_mode", None) != "direct":
+            raise ValueError(
+                f"BaselinePolicy acts through action_mode='direct', the env has {getattr(base, 'action_mode', None)!r}"
+            )
+        return cls(base.nominal, base.agent_dt, len(base.preview_s), base.kth)
+
+    def initial_state(self, n_envs: int) -> np.ndarray:
+        state = np.zeros((n_envs, self.state_size))
+        for b in range(n_envs):
+            self._template.reset()
+            state[b] = self._template._cs
+        return state
+
+    def _model(self, mass_kg: float) -> np.ndarray:
+        key = round(mass_kg, 9)
+        if key not in self._models:
+            task = ArmTask(tip_mass_kg=key)
+            self._models[key] = L.pack_params(task.apply(self.nominal))
+        return self._models[key]
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None, :]
+        if obs.ndim != 2 or obs.shape[1] != self.obs_size:
+            raise ValueError(
+                f"observation must have shape ({self.obs_size},) or (batch, {self.obs_size}), got {np.shape(observation)}"
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observation contains NaN or inf")
+        batch = obs.shape[0]
+        if state is None:
+            state = self.initial_state(batch)
+        else:
+            state = np.array(state, dtype=np.float64, copy=True)
+            if state.shape != (batch, self.state_size):
+                raise ValueError(f"state must have shape ({batch}, {self.state_size}), got {state.shape}")
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.shape[0] != batch:
+                raise ValueError(f"episode_start must have {batch} entries, got {starts.shape[0]}")
+            if starts.any():
+                fresh = self.initial_state(1)[0]
+                state[starts] = fresh
+        actions = np.zeros((batch, self.n_spools), dtype=np.float32)
+        supply_scale = self.nominal.power.precharge_pressure_pa
+        n = self.n_units
+        for b in range(batch):
+            o = obs[b]
+            initial = o[self._i_task] * K.ANGLE_SCALE
+            rise = o[self._i_task + 1] * K.ANGLE_SCALE
+            period = o[self._i_task + 2] * K.PERIOD_SCALE
+            mass = o[self._i_task + 3] * K.MASS_SCALE
+            cp = self._cp
+            cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD] = initial, rise, period
+            t = o[self._i_phase] * period
+            angle = o[self._i_angle] * K.ANGLE_SCALE
+            supply = o[self._i_supply] * supply_scale
+            self._pressures[:] = o[self._i_pressures:self._i_pressures + n] * supply_scale
+            cs = state[b]
+            baseline_command(t, angle, supply, self._pressures, cp, self._model(mass), cs, self._u)
+            actions[b] = 2.0 * (self._u - self.u_lo) / (self.u_hi - self.u_lo) - 1.0
+        if single:
+            return actions[0], state
+        return actions, state

@@ -1,0 +1,110 @@
+"""The documentation shared by both environments' docstrings (kept in one place)."""
+
+COMMON = """
+    ## Description
+
+    A 1-DOF arm (pulley, 1 m arm, tip mass) is lifted by a bundle of `units`
+    hydraulic McKibben muscles recruited in order, like motor units. The task is
+    the study's: track a half-cosine rise of `dtheta` degrees in `period` seconds
+    ending at horizontal (0 deg), with the tip mass `mass`. Each episode draws
+    its task from the configured ranges (default: the study's condition grid,
+    20..45 deg, 1.0..2.2 kg, 0.5 s). The physics (ideal muscles with slack and
+    de-slacking, spool valves with hysteresis and end stops, accumulator,
+    motor-pump and relief valve) is `docs/model.md`; it is integrated at full
+    fidelity every `control_dt` (1 ms) by the same compiled solver that
+    `python -m orv_gym.simulate` uses.
+
+    ## Action Space
+
+    `Box(-1, 1, (k,), float32)`, scaled inside the env, by `action_mode`:
+
+    | action_mode | k | meaning |
+    |---|---|---|
+    | `"direct"` | ORV: 1, MVS: `units` | the valve input(s), -1..1 mapped linearly onto the input range (ORV `[-10, 10 (2n-1)]` V, MVS `[-10, 10]` V per valve) |
+    | `"residual"` | as direct | added to the baseline controller's command, times `residual_scale_v` (default 2 V); a zero action is the baseline |
+    | `"threshold"` | 1 | the baseline's priming threshold `k_th`, -1..1 mapped onto `[0.4, 1]` |
+
+    Finite out-of-range actions are clipped; a wrong shape, NaN or inf raises
+    `ValueError`. With `agent_dt` a multiple of `control_dt`, one `step` holds
+    the action for `agent_dt / control_dt` control periods while the physics
+    (and, in the residual and threshold modes, the baseline) run every
+    `control_dt` underneath.
+
+    ## Observation Space
+
+    `Box(float32)` of `6 + P + 4 + 1 + units + n_spools + 3` entries, each scaled
+    to order 1 (P = len(preview_s), 4 by default; n_spools = 1 for the ORV,
+    `units` for the MVS):
+
+    | index | observation | scale |
+    |---|---|---|
+    | 0, 1 | reference angle, reference rate | pi/4 rad, 2.5 rad/s |
+    | 2, 3 | arm angle (sensor), arm rate | pi/4 rad, 2.5 rad/s |
+    | 4, 5 | error `theta_ref - theta`, its time integral | 0.1 rad, 0.01 rad s |
+    | 6 .. 6+P-1 | reference preview: `theta_ref(t + d) - theta_ref(t)` for `d` in `preview_s` | 0.1 rad |
+    | next 4 | the task: the reference's initial angle, rise, period (known in advance) and the nominal tip mass | pi/4, pi/4, 0.5 s, 2.2 kg |
+    | next 1 | supply pressure (sensor) | nominal pre-charge |
+    | next `units` | muscle pressures (sensors) | nominal pre-charge |
+    | next n_spools | spool position(s) | rated stroke |
+    | last 3 | baseline recruitment state k / units, priming flag, reference phase t / period | - |
+
+    Values are clipped into the (finite) bounds. Sensor noise (`obs_noise`)
+    applies to the angle and pressure entries and to what the baseline reads.
+
+    ## Rewards
+
+    `r = -(reward_tracking * int |theta_ref - theta| dt + reward_energy * E_supply)`
+    over the step, with the integral by the trapezoidal rule on the control grid
+    (so the sum over an episode is `reward_tracking * IAE`, the study's metric)
+    and `E_supply` the hydraulic energy drawn from the supply (J). Defaults:
+    100 per rad s, 1e-3 per J. A physical failure costs `reward_failure` (1) more.
+
+    ## Starting State
+
+    The arm at rest at the task's initial angle in static equilibrium: muscle 1
+    (or the lowest recruitment state that can) holds it, the other muscles are
+    taut at zero pressure, the accumulator is full at its pre-charge and the pump
+    runs in steady state (`orv_gym.model.initial.initial_state`).
+
+    ## Episode End
+
+    * Termination: a physical failure only: the bundle leaves the ideal
+      muscle's valid strain window, or the state stops being finite.
+    * Truncation: the end of the reference (`period + hold_s`). The registered
+      `max_episode_steps` is 500 (the default 0.5 s at 1 ms); the env warns if a
+      TimeLimit would cut a longer configured episode.
+
+    ## Arguments
+
+    `gym.make("orv_gym/ORVArm-v0", **kwargs)` / `"orv_gym/MVSArm-v0"`, keyword arguments:
+
+    * `units` (2): number of muscles, 2..16.
+    * `preset_name` ("default"), `overrides` (dict of dotted parameter names, e.g.
+      `{"valve.nominal_flow_m3_s": 5e-4}`): the plant (see `orv_gym.params`).
+    * `control_dt` (1e-3 s), `agent_dt` (= control_dt): physics/controller period and agent period.
+    * `dtheta_deg` ((20, 45)), `mass_kg` ((1.0, 2.2)), `period_s` (0.5), each a value or a
+      (low, high) range sampled per episode; `hold_s` (0): time held at the top.
+      `reset(options={"dtheta_deg": ..., "mass_kg": ..., "period_s": ...})` fixes them for one episode.
+    * `kth` (1.0): the baseline's priming threshold (residual mode; initial value in threshold mode).
+    * `action_mode` ("direct" | "residual" | "threshold"), `residual_scale_v` (2.0 V).
+    * `reward_tracking` (100), `reward_energy` (1e-3), `reward_failure` (1.0).
+    * `obs_noise` ({"angle_rad": std, "pressure_pa": std}), Gaussian, from `np_random`.
+    * `randomize` (dict name -> (low, high) factor on the nominal value, drawn per episode
+      from `np_random`): `tip_mass`, `precharge_pressure`, `bulk_modulus`, `nominal_flow`.
+      The baseline keeps the nominal model (model error).
+    * `preview_s` ((0.01, 0.02, 0.05, 0.1)): reference preview horizons.
+    * `solver_substeps` (4), `solver_tolerance` (1.0): the fast solver (docs/model.md).
+    * `render_mode` (None | "rgb_array" | "human"); `metadata["render_fps"]` = 1 / agent_dt.
+
+    ## Info
+
+    `time_s`, `angle_rad`, `rate_rad_s`, `reference_rad`, `error_rad`,
+    `supply_pressure_pa`, `muscle_pressures_pa` (array), `spool_m` (array),
+    `valve_command_v` (array), `recruitment_state`, `priming`, `kth`,
+    `step_iae_rad_s`, `work_j`, `energy_in_j` (the spec's E_in), `energy_supply_j`,
+    `control_steps`, and `status` after a step; `task` and `randomization` after reset.
+
+    ## Version History
+
+    * v0: initial release.
+"""

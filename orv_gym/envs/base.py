@@ -1,0 +1,466 @@
+"""Shared machinery of ORVArm-v0 and MVSArm-v0 (the docstrings live in orv_arm.py / mvs_arm.py)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..controller import C_KTH, BaselineController, pack_controller
+from ..integrate.fast import error_scale, workspace_size
+from ..model import layout as L
+from ..model.initial import initial_state
+from ..params import PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
+from ..simulation import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
+from . import kernel as K
+
+ACTION_MODES = ("direct", "residual", "threshold")
+# randomization factors: name -> dotted parameter they multiply
+RANDOMIZABLE = {
+    "tip_mass": "arm.tip_mass_kg",
+    "precharge_pressure": "power.precharge_pressure_pa",
+    "bulk_modulus": "muscle.bulk_modulus_pa",
+    "nominal_flow": "valve.nominal_flow_m3_s",
+}
+NOISE_KEYS = ("angle_rad", "pressure_pa")
+DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
+THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
+
+
+def _range(name: str, value: Any, positive: bool = True) -> tuple[float, float]:
+    """A fixed value or a (low, high) range, validated, as (low, high)."""
+    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
+        lo = hi = float(value)
+    elif isinstance(value, (tuple, list)) and len(value) == 2:
+        lo, hi = (float(v) for v in value)
+    else:
+        raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if lo > hi:
+        raise ValueError(f"{name} range must have low <= high, got {value!r}")
+    if positive and lo <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """reward = -(tracking * |theta_ref - theta| dt + energy * supply energy + failure * terminated)."""
+
+    tracking_per_rad_s: float = 100.0
+    energy_per_j: float = 1.0e-3
+    failure: float = 1.0
+
+
+class MuscleArmEnv(gym.Env):
+    """Base class; see :class:`orv_gym.envs.orv_arm.ORVArmEnv` for the full documentation."""
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
+    valve_type = "orv"
+
+    def __init__(
+        self,
+        *,
+        units: int = 2,
+        preset_name: str = "default",
+        overrides: dict[str, Any] | None = None,
+        control_dt: float = 1.0e-3,
+        agent_dt: float | None = None,
+        dtheta_deg: float | Sequence[float] = (min(PAPER_RISES_DEG), max(PAPER_RISES_DEG)),
+        mass_kg: float | Sequence[float] = (min(PAPER_MASSES_KG), max(PAPER_MASSES_KG)),
+        period_s: float | Sequence[float] = 0.5,
+        hold_s: float = 0.0,
+        kth: float = 1.0,
+        action_mode: str = "direct",
+        residual_scale_v: float = 2.0,
+        reward_tracking: float = RewardWeights.tracking_per_rad_s,
+        reward_energy: float = RewardWeights.energy_per_j,
+        reward_failure: float = RewardWeights.failure,
+        obs_noise: dict[str, float] | None = None,
+        randomize: dict[str, Sequence[float]] | None = None,
+        preview_s: Sequence[float] = DEFAULT_PREVIEW_S,
+        solver_substeps: int = SolverParams.substeps,
+        solver_tolerance: float = SolverParams.tolerance,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if preset_name not in PRESETS or preset_name == "bench":
+            raise ValueError(
+                f"preset_name must be one of {sorted(k for k in PRESETS if k != 'bench')}, got {preset_name!r}"
+            )
+        self.action_mode = action_mode
+        self.render_mode = render_mode
+        self._mode = {"direct": K.MODE_DIRECT, "residual": K.MODE_RESIDUAL, "threshold": K.MODE_THRESHOLD}[action_mode]
+
+        # --- parameters --------------------------------------------------------
+        try:
+            self.nominal: SystemParams = preset(
+                preset_name, valve_type=self.valve_type, n_units=units, **dict(overrides or {})
+            )
+        except ParameterError as exc:
+            raise ValueError(str(exc)) from None
+        self.n_units = self.nominal.n_units
+        self.n_spools = self.nominal.n_spools
+        self.solver = SolverParams(control_dt_s=float(control_dt), substeps=solver_substeps, tolerance=solver_tolerance)
+        try:
+            self.solver.validate()
+        except ParameterError as exc:
+            raise ValueError(str(exc)) from None
+        self.control_dt = float(control_dt)
+        agent_dt = self.control_dt if agent_dt is None else float(agent_dt)
+        ratio = agent_dt / self.control_dt
+        if not (math.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(f"agent_dt must be a positive multiple of control_dt={self.control_dt!r}, got {agent_dt!r}")
+        self.control_steps_per_action = int(round(ratio))
+        self.agent_dt = self.control_steps_per_action * self.control_dt
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.agent_dt))}
+
+        # --- task ranges ---------------------------------------------------------
+        self.dtheta_range = _range("dtheta_deg", dtheta_deg)
+        self.mass_range = _range("mass_kg", mass_kg)
+        self.period_range = _range("period_s", period_s)
+        if not (isinstance(hold_s, (int, float)) and math.isfinite(hold_s) and hold_s >= 0):
+            raise ValueError(f"hold_s must be a finite number >= 0, got {hold_s!r}")
+        self.hold_s = float(hold_s)
+        if self.period_range[0] < 10 * self.control_dt:
+            raise ValueError(f"period_s must be at least 10 control periods, got {period_s!r}")
+        if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
+            raise ValueError(f"kth must be in (0, 1], got {kth!r}")
+        self.kth = float(kth)
+        if not (math.isfinite(residual_scale_v) and residual_scale_v > 0):
+            raise ValueError(f"residual_scale_v must be > 0, got {residual_scale_v!r}")
+        self.residual_scale_v = float(residual_scale_v)
+        for name, value in (("reward_tracking", reward_tracking), ("reward_energy", reward_energy),
+                            ("reward_failure", reward_failure)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        self.reward_weights = RewardWeights(float(reward_tracking), float(reward_energy), float(reward_failure))
+        self.obs_noise = {k: 0.0 for k in NOISE_KEYS}
+        for key, value in (obs_noise or {}).items():
+            if key not in NOISE_KEYS:
+                raise ValueError(f"unknown obs_noise key {key!r}; known: {list(NOISE_KEYS)}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"obs_noise[{key!r}] must be a standard deviation >= 0, got {value!r}")
+            self.obs_noise[key] = float(value)
+        self._noise_on = any(v > 0 for v in self.obs_noise.values())
+        self.randomize: dict[str, tuple[float, float]] = {}
+        for key, value in (randomize or {}).items():
+            if key not in RANDOMIZABLE:
+                raise ValueError(f"unknown randomize key {key!r}; known: {sorted(RANDOMIZABLE)}")
+            self.randomize[key] = _range(f"randomize[{key!r}]", value)
+        self.preview_s = np.asarray(preview_s, dtype=float)
+        if self.preview_s.ndim != 1 or not np.all(np.isfinite(self.preview_s)) or np.any(self.preview_s <= 0):
+            raise ValueError(f"preview_s must be a list of positive times, got {preview_s!r}")
+
+        # the hardest corners of the task ranges must be feasible: fail at make time
+        for rise in self.dtheta_range:
+            for mass in self.mass_range:
+                task = ArmTask(rise_deg=rise, tip_mass_kg=mass, period_s=self.period_range[0])
+                try:
+                    initial_state(task.apply(self.nominal), task.initial_angle_rad)
+                except ParameterError as exc:
+                    raise ValueError(f"task range not feasible (dtheta_deg={rise}, mass_kg={mass}): {exc}") from None
+
+        # --- spaces ---------------------------------------------------------------
+        lo_v, hi_v = L.input_limits(self.nominal)
+        self._u_lo, self._u_hi = lo_v, hi_v
+        if action_mode == "direct":
+            shape = (self.n_spools,)
+        elif action_mode == "residual":
+            shape = (self.n_spools,)
+        else:
+            shape = (1,)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
+        obs_lo, obs_hi = self._observation_bounds()
+        self._obs_lo, self._obs_hi = obs_lo.astype(np.float64), obs_hi.astype(np.float64)
+        self.observation_space = spaces.Box(obs_lo, obs_hi, dtype=np.float32)
+        self.max_episode_seconds = self.period_range[1] + self.hold_s
+        self._max_agent_steps = int(math.ceil(round(self.max_episode_seconds / self.agent_dt, 6)))
+
+        # --- run-time buffers (allocated once; reset fills them) --------------------
+        N = L.state_size(self.n_units, self.n_spools)
+        self._y = np.zeros(N)
+        self._quad = np.zeros(L.N_QUAD)
+        self._ws = np.zeros(workspace_size(self.n_units, self.n_spools))
+        self._jac = np.zeros((N, N))
+        self._wrr = np.zeros((self.n_units + 5, self.n_units + 5))
+        self._piv = np.zeros(self.n_units + 5, dtype=np.int64)
+        self._wss = np.zeros((self.n_spools, 9))
+        self._h_first = np.array([np.inf])
+        self._u = np.zeros(self.n_spools)
+        self._action_v = np.zeros(self.n_spools)
+        self._p_meas = np.zeros(self.n_units)
+        self._p_true = np.zeros(self.n_units)
+        self._sig = np.zeros(K.N_SIG + self.n_units + 2 * self.n_spools)
+        self._err = np.zeros(3)
+        self._task = np.zeros(K.N_TASK)
+        self._obs = np.zeros(self.observation_space.shape[0])
+        self._noise = np.zeros((self.control_steps_per_action + 1) * (self.n_units + 2))
+        self._noise_std = np.array([self.obs_noise["angle_rad"], self.obs_noise["pressure_pa"]]
+                                   + [self.obs_noise["pressure_pa"]] * self.n_units)
+        self._k = 0
+        self._steps = 0
+        self._needs_reset = True
+        self._done = False
+        self._warned_time_limit = False
+        self._renderer = None
+        self.plant: SystemParams | None = None
+        self.task: ArmTask | None = None
+
+    # ------------------------------------------------------------------ spaces
+    def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n, ns, P = self.n_units, self.n_spools, len(self.preview_s)
+        lo, hi = [], []
+
+        def add(count, low, high):
+            lo.extend([low] * count)
+            hi.extend([high] * count)
+
+        add(1, -4.0, 4.0)  # reference angle / (pi/4)
+        add(1, -40.0, 40.0)  # reference rate / 2.5 rad/s
+        add(1, -4.0, 4.0)  # angle
+        add(1, -40.0, 40.0)  # rate
+        add(1, -40.0, 40.0)  # error / 0.1 rad
+        add(1, -1000.0, 1000.0)  # integral of error / 0.01 rad s
+        add(P, -40.0, 40.0)  # reference preview, change from now / 0.1 rad
+        add(1, -4.0, 4.0)  # initial angle of the reference
+        add(1, 0.0, 4.0)  # rise of the reference
+        add(1, 0.0, 1000.0)  # period of the reference / 0.5 s
+        add(1, 0.0, 100.0)  # nominal tip mass / 2.2 kg
+        add(1, 0.0, 5.0)  # supply pressure / nominal pre-charge
+        add(n, 0.0, 5.0)  # muscle pressures / nominal pre-charge
+        s_lo, s_hi = L.spool_limits(self.nominal)
+        w = self.nominal.valve.rated_stroke_m
+        add(ns, s_lo / w - 0.5, s_hi / w + 0.5)  # spool positions / stroke
+        add(1, 0.0, 1.0)  # recruitment state / n
+        add(1, 0.0, 1.0)  # priming flag
+        add(1, 0.0, 1000.0)  # reference phase t / period
+        return np.asarray(lo, dtype=np.float32), np.asarray(hi, dtype=np.float32)
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._check_time_limit()
+        rng = self.np_random
+        options = dict(options or {})
+        unknown = set(options) - {"dtheta_deg", "mass_kg", "period_s"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['dtheta_deg', 'mass_kg', 'period_s']")
+        rise = self._draw(rng, "dtheta_deg", options, self.dtheta_range)
+        mass = self._draw(rng, "mass_kg", options, self.mass_range)
+        period = self._draw(rng, "period_s", options, self.period_range)
+        self.task = task = ArmTask(rise_deg=rise, tip_mass_kg=mass, period_s=period, hold_s=self.hold_s)
+        try:
+            model = task.apply(self.nominal)
+        except ParameterError as exc:
+            raise ValueError(str(exc)) from None
+        factors = {key: float(rng.uniform(lo, hi)) for key, (lo, hi) in self.randomize.items()}
+        overrides = {}
+        for key, factor in factors.items():
+            name = RANDOMIZABLE[key]
+            group, field = name.split(".")
+            overrides[name] = getattr(getattr(model, group), field) * factor
+        plant = model.with_overrides(**overrides).validate() if overrides else model
+        self.plant, self.model, self.randomization = plant, model, factors
+        self._p_plant = L.pack_params(plant)
+        self._p_model = L.pack_params(model) if overrides else self._p_plant
+        self._scale = error_scale(self._p_plant, self.solver.tolerance)
+        self._h_max = self.control_dt / self.solver.substeps
+        self._h_first[0] = np.inf
+        self._controller = BaselineController(
+            model, ControllerParams(kth=self.kth), self.control_dt, task.initial_angle_rad, task.rise_rad, period
+        )
+        self._cp = self._controller._cp
+        self._cs = self._controller._cs
+        try:
+            y0, _ = initial_state(plant, task.initial_angle_rad)
+        except ParameterError as exc:
+            raise ValueError(str(exc)) from None
+        self._y[:] = y0
+        self._quad[:] = 0.0
+        self._task[:] = (task.initial_angle_rad, task.rise_rad, period, task.duration_s, mass)
+        self._err[:] = 0.0
+        self._k = 0
+        self._steps = 0
+        self._total_steps = int(round(task.duration_s / self.control_dt))
+        self._needs_reset = False
+        self._done = False
+        self._draw_noise(1)
+        obs = self._observation()
+        self._sig[:] = 0.0
+        self._fill_initial_signals()
+        info = self._info()
+        info["task"] = {"dtheta_deg": rise, "mass_kg": mass, "period_s": period, "hold_s": self.hold_s}
+        info["randomization"] = dict(factors)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    @staticmethod
+    def _draw(rng, name, options, bounds) -> float:
+        if name in options:
+            value = options[name]
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"reset option {name} must be a finite number > 0, got {value!r}")
+            return float(value)
+        lo, hi = bounds
+        return lo if lo == hi else float(rng.uniform(lo, hi))
+
+    def _check_time_limit(self) -> None:
+        spec = getattr(self, "spec", None)
+        limit = None if spec is None else spec.max_episode_steps
+        if limit is not None and limit < self._max_agent_steps and not self._warned_time_limit:
+            self._warned_time_limit = True
+            warnings.warn(
+                f"the TimeLimit of {limit} steps cuts episodes that last up to {self._max_agent_steps} steps "
+                f"(period up to {self.period_range[1]} s, hold {self.hold_s} s, agent_dt {self.agent_dt} s); "
+                f"pass max_episode_steps={self._max_agent_steps} (or -1) to gym.make",
+                stacklevel=3,
+            )
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            if a.size == self.action_space.shape[0] and a.ndim <= 1:
+                a = a.reshape(self.action_space.shape)
+            else:
+                raise ValueError(
+                    f"action must have shape {self.action_space.shape}, got shape {a.shape}: {action!r}"
+                )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        np.clip(a, -1.0, 1.0, out=a)
+        kth = self.kth
+        if self._mode == K.MODE_DIRECT:
+            np.multiply(a + 1.0, 0.5 * (self._u_hi - self._u_lo), out=self._action_v)
+            self._action_v += self._u_lo
+        elif self._mode == K.MODE_RESIDUAL:
+            np.multiply(a, self.residual_scale_v, out=self._action_v)
+        else:
+            kth = THRESHOLD_KTH_MIN + 0.5 * (float(a[0]) + 1.0) * (1.0 - THRESHOLD_KTH_MIN)
+        m = min(self.control_steps_per_action, self._total_steps - self._k)
+        if self._noise_on:
+            self._draw_noise(m + 1)
+        status = K.run_agent_step(
+            self._y, self._quad, self._action_v, self._mode, kth, m, self._k, self.control_dt, self._task,
+            self._p_plant, self._p_model, self._cp, self._cs, self._scale, self._h_first, self._h_max,
+            self._ws, self._jac, self._wrr, self._piv, self._wss,
+            self._noise, self._noise_on, self._p_meas, self._p_true, self._u, self._sig, self._err,
+        )
+        done_steps = int(self._sig[K.SIG_CONTROL_STEPS])
+        self._k += done_steps
+        self._steps += 1
+        terminated = status != 0
+        truncated = (not terminated) and self._k >= self._total_steps
+        if status >= 2:
+            obs = self._last_obs.copy()  # the state is not finite: repeat the last observation
+        else:
+            obs = self._observation(noise_row=m)
+        w = self.reward_weights
+        reward = -(w.tracking_per_rad_s * self._sig[K.SIG_STEP_IAE] + w.energy_per_j * self._sig[K.SIG_E_SUPPLY])
+        if terminated:
+            reward -= w.failure
+        if not math.isfinite(reward):
+            reward = -w.failure
+        info = self._info()
+        info["status"] = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}[status]
+        if terminated or truncated:
+            self._needs_reset = True
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    # ------------------------------------------------------------------ pieces
+    def _draw_noise(self, rows: int) -> None:
+        if not self._noise_on:
+            return
+        stride = self.n_units + 2
+        draws = self.np_random.standard_normal((rows, stride)) * self._noise_std
+        self._noise[: rows * stride] = draws.ravel()
+
+    def _observation(self, noise_row: int = 0) -> np.ndarray:
+        noise = self._noise[noise_row * (self.n_units + 2):] if self._noise_on else self._noise
+        K.build_observation(
+            self._y, self._k * self.control_dt, self._task, self._err, self.preview_s, self._p_plant,
+            self._p_model, self._cp, noise, self._noise_on, self._p_meas, self._obs, self._obs_lo, self._obs_hi,
+            self.nominal.power.precharge_pressure_pa,
+        )
+        obs = self._obs.astype(np.float32)
+        self._last_obs = obs
+        return obs.copy()
+
+    def _fill_initial_signals(self) -> None:
+        from ..model.system import muscle_pressures
+
+        supply = muscle_pressures(self._y, self._p_plant, self._p_true)
+        ref = self._task[0]
+        s = self._sig
+        s[K.SIG_ANGLE] = self._y[0]
+        s[K.SIG_RATE] = self._y[1]
+        s[K.SIG_REFERENCE] = ref
+        s[K.SIG_SUPPLY] = supply
+        s[K.SIG_KTH] = self._cp[C_KTH]
+        s[K.SIG_RECRUITMENT] = round(self._obs[-3] * self.n_units)
+        n, ns = self.n_units, self.n_spools
+        s[K.N_SIG:K.N_SIG + n] = self._p_true
+        s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[2 + n:2 + n + ns]
+
+    def _info(self) -> dict[str, Any]:
+        s = self._sig
+        n, ns = self.n_units, self.n_spools
+        return {
+            "time_s": self._k * self.control_dt,
+            "angle_rad": float(s[K.SIG_ANGLE]),
+            "rate_rad_s": float(s[K.SIG_RATE]),
+            "reference_rad": float(s[K.SIG_REFERENCE]),
+            "error_rad": float(s[K.SIG_REFERENCE] - s[K.SIG_ANGLE]),
+            "supply_pressure_pa": float(s[K.SIG_SUPPLY]),
+            "muscle_pressures_pa": s[K.N_SIG:K.N_SIG + n].copy(),
+            "spool_m": s[K.N_SIG + n:K.N_SIG + n + ns].copy(),
+            "valve_command_v": s[K.N_SIG + n + ns:K.N_SIG + n + 2 * ns].copy(),
+            "recruitment_state": int(s[K.SIG_RECRUITMENT]),
+            "priming": bool(s[K.SIG_PRIMING]),
+            "kth": float(s[K.SIG_KTH]),
+            "step_iae_rad_s": float(s[K.SIG_STEP_IAE]),
+            "work_j": float(s[K.SIG_WORK]),
+            "energy_in_j": float(s[K.SIG_E_IN]),
+            "energy_supply_j": float(s[K.SIG_E_SUPPLY]),
+            "control_steps": int(s[K.SIG_CONTROL_STEPS]),
+        }
+
+    # ------------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from .rendering import ArmRenderer
+
+        if self._renderer is None:
+            self._renderer = ArmRenderer(self.nominal, human=self.render_mode == "human")
+        frame = self._renderer.draw(self._y, self.plant or self.nominal, self._task, self._k * self.control_dt)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame, 1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        return state

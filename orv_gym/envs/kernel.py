@@ -1,0 +1,222 @@
+"""Compiled inner loop of the environments: control steps, measurements, observation.
+
+One call of :func:`run_agent_step` advances the plant by one agent period
+(``m`` control periods), running the baseline controller underneath when the
+action mode needs it, and fills the observation and the per-step signals. It
+exists so that the Python side of ``env.step`` is a handful of array
+operations, whatever ``m`` is.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ..controller import C_KTH, C_U_MAX, C_U_MIN, baseline_command, required_pressure
+from ..integrate.fast import advance
+from ..model import layout as L
+from ..model.system import muscle_pressures
+from ..reference import half_cosine
+
+MODE_DIRECT = 0
+MODE_RESIDUAL = 1
+MODE_THRESHOLD = 2
+
+# per-step signal vector ("sig"), read by the Python side into ``info``
+SIG_ANGLE = 0
+SIG_REFERENCE = 1
+SIG_SUPPLY = 2
+SIG_STEP_IAE = 3
+SIG_WORK = 4
+SIG_E_IN = 5
+SIG_E_SUPPLY = 6
+SIG_STATUS = 7
+SIG_RECRUITMENT = 8
+SIG_PRIMING = 9
+SIG_TIME = 10
+SIG_ABS_ERROR = 11
+SIG_KTH = 12
+SIG_CONTROL_STEPS = 13
+SIG_RATE = 14
+N_SIG = 15
+# followed by n muscle pressures, ns spool positions, ns valve commands
+
+# task vector ("task")
+T_INITIAL = 0
+T_RISE = 1
+T_PERIOD = 2
+T_DURATION = 3
+T_MASS = 4
+N_TASK = 5
+
+# observation scales
+ANGLE_SCALE = math.pi / 4.0  # rad
+RATE_SCALE = 2.5  # rad/s, the grid's fastest reference rate
+ERROR_SCALE = 0.1  # rad
+INTEGRAL_SCALE = 0.01  # rad s
+PREVIEW_SCALE = 0.1  # rad
+PERIOD_SCALE = 0.5  # s
+MASS_SCALE = 2.2  # kg
+
+
+@njit(cache=True)
+def baseline_flags(t, supply_p, cp, p):
+    """The baseline's (recruitment state k, priming flag) at time t, from the reference alone.
+
+    What the feedforward would use; reported in every action mode.
+    """
+    n = int(p[L.P_N_UNITS])
+    ps = max(supply_p, 1.0e3)
+    p_req, _ = required_pressure(t, cp, p)
+    k = 1
+    while k < n and p_req >= k * ps:
+        k += 1
+    kth = cp[C_KTH]
+    priming = 1 if (k < n and kth < 1.0 and p_req >= (k - 1 + kth) * ps) else 0
+    return k, priming
+
+
+@njit(cache=True)
+def measure(y, p_plant, pressures, noise, j, noise_on):
+    """Sensor readings (angle, supply pressure, muscle pressures) with the j-th noise draw."""
+    n = pressures.shape[0]
+    supply = muscle_pressures(y, p_plant, pressures)
+    angle = y[0]
+    if noise_on:
+        stride = n + 2
+        angle += noise[j * stride]
+        supply += noise[j * stride + 1]
+        for i in range(n):
+            pressures[i] = max(pressures[i] + noise[j * stride + 2 + i], 0.0)
+    return angle, supply
+
+
+@njit(cache=True)
+def run_agent_step(
+    y, quad, action_v, mode, kth_action, m, k0, dt, task,
+    p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
+    noise, noise_on, pressures_meas, pressures_true, u, sig, err_state,
+):
+    """Advance ``m`` control periods from control instant ``k0``; fill ``sig``.
+
+    ``action_v``: valve voltages (direct mode) or voltage offsets (residual
+    mode); ``kth_action``: the threshold in threshold mode. ``err_state`` holds
+    [integral of the error, |error| and error at the last instant]. Returns the
+    worst model status (0 ok, 1 muscle strain out of range, 2 non-finite).
+    """
+    n = int(p_plant[L.P_N_UNITS])
+    ns = u.shape[0]
+    lo = cp[C_U_MIN]
+    hi = cp[C_U_MAX]
+    status = 0
+    step_iae = 0.0
+    q0_work = quad[L.QD_WORK]
+    q0_ein = quad[L.QD_E_IN]
+    q0_esup = quad[L.QD_E_SUPPLY]
+    k_state = 1
+    priming = 0
+    steps_done = 0
+    if mode == MODE_THRESHOLD:
+        cp[C_KTH] = kth_action
+    for j in range(m):
+        t = (k0 + j) * dt
+        angle_m, supply_m = measure(y, p_plant, pressures_meas, noise, j, noise_on)
+        if mode == MODE_DIRECT:
+            for s in range(ns):
+                u[s] = action_v[s]
+            k_state, priming = baseline_flags(t, supply_m, cp, p_model)
+        else:
+            k_state, priming = baseline_command(t, angle_m, supply_m, pressures_meas, cp, p_model, cs, u)
+            if mode == MODE_RESIDUAL:
+                for s in range(ns):
+                    u[s] = min(max(u[s] + action_v[s], lo), hi)
+        st, _ = advance(y, quad, u, dt, h_max, h_first, p_plant, scale, ws, jac, wrr, piv, wss)
+        steps_done += 1
+        if st > status:
+            status = st
+        if st >= 2:
+            break  # non-finite state: keep the last finite error signals
+        ref, _, _ = half_cosine(t + dt, task[T_INITIAL], task[T_RISE], task[T_PERIOD])
+        err = ref - y[0]
+        # trapezoids on the control grid, as orv_gym.metrics does
+        step_iae += 0.5 * (err_state[1] + abs(err)) * dt
+        err_state[0] += 0.5 * (err_state[2] + err) * dt
+        err_state[1] = abs(err)
+        err_state[2] = err
+        if st != 0:
+            break
+    t_end = (k0 + steps_done) * dt
+    ref, ref_rate, _ = half_cosine(t_end, task[T_INITIAL], task[T_RISE], task[T_PERIOD])
+    supply_true = muscle_pressures(y, p_plant, pressures_true)
+    sig[SIG_ANGLE] = y[0]
+    sig[SIG_RATE] = y[1]
+    sig[SIG_REFERENCE] = ref
+    sig[SIG_SUPPLY] = supply_true
+    sig[SIG_STEP_IAE] = step_iae
+    sig[SIG_WORK] = quad[L.QD_WORK] - q0_work
+    sig[SIG_E_IN] = quad[L.QD_E_IN] - q0_ein
+    sig[SIG_E_SUPPLY] = quad[L.QD_E_SUPPLY] - q0_esup
+    sig[SIG_STATUS] = status
+    sig[SIG_RECRUITMENT] = k_state
+    sig[SIG_PRIMING] = priming
+    sig[SIG_TIME] = t_end
+    sig[SIG_ABS_ERROR] = err_state[1]
+    sig[SIG_KTH] = cp[2]
+    sig[SIG_CONTROL_STEPS] = steps_done
+    for i in range(n):
+        sig[N_SIG + i] = pressures_true[i]
+    for s in range(ns):
+        sig[N_SIG + n + s] = y[2 + n + s]
+        sig[N_SIG + n + ns + s] = u[s]
+    return status
+
+
+@njit(cache=True)
+def build_observation(
+    y, t, task, err_state, preview, p_plant, p_model, cp, noise, noise_on, pressures, obs, lo, hi, supply_scale,
+):
+    """The observation at control time t (see the env docstring for the layout)."""
+    n = int(p_plant[L.P_N_UNITS])
+    ns = 1 if int(p_plant[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
+    angle, supply = measure(y, p_plant, pressures, noise, 0, noise_on)
+    ref, ref_rate, _ = half_cosine(t, task[T_INITIAL], task[T_RISE], task[T_PERIOD])
+    rate = y[1]
+    i = 0
+    obs[i] = ref / ANGLE_SCALE
+    obs[i + 1] = ref_rate / RATE_SCALE
+    obs[i + 2] = angle / ANGLE_SCALE
+    obs[i + 3] = rate / RATE_SCALE
+    obs[i + 4] = (ref - angle) / ERROR_SCALE
+    obs[i + 5] = err_state[0] / INTEGRAL_SCALE
+    i += 6
+    for k in range(preview.shape[0]):
+        future, _, _ = half_cosine(t + preview[k], task[T_INITIAL], task[T_RISE], task[T_PERIOD])
+        obs[i] = (future - ref) / PREVIEW_SCALE
+        i += 1
+    obs[i] = task[T_INITIAL] / ANGLE_SCALE
+    obs[i + 1] = task[T_RISE] / ANGLE_SCALE
+    obs[i + 2] = task[T_PERIOD] / PERIOD_SCALE
+    obs[i + 3] = task[T_MASS] / MASS_SCALE
+    i += 4
+    obs[i] = supply / supply_scale
+    i += 1
+    for k in range(n):
+        obs[i] = pressures[k] / supply_scale
+        i += 1
+    x_max = p_plant[L.P_XMAX]
+    for s in range(ns):
+        obs[i] = y[2 + n + s] / x_max
+        i += 1
+    k_state, priming = baseline_flags(t, supply, cp, p_model)
+    obs[i] = k_state / n
+    obs[i + 1] = priming
+    obs[i + 2] = t / task[T_PERIOD]  # the reference's phase: 1 at its end, > 1 in the hold
+    i += 3
+    for k in range(i):
+        v = obs[k]
+        if not (v >= lo[k]):  # also maps NaN to the lower bound
+            obs[k] = lo[k]
+        elif v > hi[k]:
+            obs[k] = hi[k]
+

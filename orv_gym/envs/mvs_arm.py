@@ -1,0 +1,22 @@
+"""MVSArm-v0: the arm driven through a multi-valve system (one servo valve per muscle)."""
+
+from __future__ import annotations
+
+from ._docs import COMMON
+from .base import MuscleArmEnv
+
+
+class MVSArmEnv(MuscleArmEnv):
+    valve_type = "mvs"
+
+
+MVSArmEnv.__doc__ = (
+    """
+    ## MVSArm-v0
+
+    The muscles are fed by a **multi-valve system**: one critically lapped
+    servo valve per muscle, each with the ORV's spool dynamics and sizing, no
+    coupling between muscles. The agent (in direct mode) commands every valve.
+"""
+    + COMMON
+)
