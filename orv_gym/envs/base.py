@@ -204,7 +204,9 @@ class MuscleArmEnv(gym.Env):
         self._sig = np.zeros(K.N_SIG + self.n_units + 2 * self.n_spools)
         self._err = np.zeros(3)
         self._task = np.zeros(K.N_TASK)
-        self._obs = np.zeros(self.observation_space.shape[0])
+        self._obs_size = self.observation_space.shape[0]
+        self._last_obs = np.zeros(self._obs_size, dtype=np.float32)
+        self._supply_scale = self.nominal.power.precharge_pressure_pa
         self._noise = np.zeros((self.control_steps_per_action + 1) * (self.n_units + 2))
         self._noise_std = np.array([self.obs_noise["angle_rad"], self.obs_noise["pressure_pa"]]
                                    + [self.obs_noise["pressure_pa"]] * self.n_units)
@@ -339,25 +341,20 @@ class MuscleArmEnv(gym.Env):
                 raise ValueError(
                     f"action must have shape {self.action_space.shape}, got shape {a.shape}: {action!r}"
                 )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {action!r}")
-        np.clip(a, -1.0, 1.0, out=a)
-        kth = self.kth
-        if self._mode == K.MODE_DIRECT:
-            np.multiply(a + 1.0, 0.5 * (self._u_hi - self._u_lo), out=self._action_v)
-            self._action_v += self._u_lo
-        elif self._mode == K.MODE_RESIDUAL:
-            np.multiply(a, self.residual_scale_v, out=self._action_v)
-        else:
-            kth = THRESHOLD_KTH_MIN + 0.5 * (float(a[0]) + 1.0) * (1.0 - THRESHOLD_KTH_MIN)
+        # a finite sum means every entry is finite (NaN and inf propagate); only
+        # a non-finite sum needs the element-wise check (it may be an overflow)
+        if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite (no NaN or inf), got {action!r}")
         m = min(self.control_steps_per_action, self._total_steps - self._k)
         if self._noise_on:
             self._draw_noise(m + 1)
-        status = K.run_agent_step(
-            self._y, self._quad, self._action_v, self._mode, kth, m, self._k, self.control_dt, self._task,
-            self._p_plant, self._p_model, self._cp, self._cs, self._scale, self._h_first, self._h_max,
-            self._ws, self._jac, self._wrr, self._piv, self._wss,
-            self._noise, self._noise_on, self._p_meas, self._p_true, self._u, self._sig, self._err,
+        obs = np.empty(self._obs_size, dtype=np.float32)
+        status = K.env_step(
+            self._y, self._quad, a, self._mode, self.residual_scale_v, THRESHOLD_KTH_MIN, m, self._k,
+            self.control_dt, self._task, self._p_plant, self._p_model, self._cp, self._cs, self._scale,
+            self._h_first, self._h_max, self._ws, self._jac, self._wrr, self._piv, self._wss,
+            self._noise, self._noise_on, self._p_meas, self._p_true, self._u, self._action_v, self._sig,
+            self._err, self.preview_s, obs, self._obs_lo, self._obs_hi, self._supply_scale,
         )
         done_steps = int(self._sig[K.SIG_CONTROL_STEPS])
         self._k += done_steps
@@ -367,7 +364,7 @@ class MuscleArmEnv(gym.Env):
         if status >= 2:
             obs = self._last_obs.copy()  # the state is not finite: repeat the last observation
         else:
-            obs = self._observation(noise_row=m)
+            self._last_obs[:] = obs
         w = self.reward_weights
         reward = -(w.tracking_per_rad_s * self._sig[K.SIG_STEP_IAE] + w.energy_per_j * self._sig[K.SIG_E_SUPPLY])
         if terminated:
@@ -390,16 +387,15 @@ class MuscleArmEnv(gym.Env):
         draws = self.np_random.standard_normal((rows, stride)) * self._noise_std
         self._noise[: rows * stride] = draws.ravel()
 
-    def _observation(self, noise_row: int = 0) -> np.ndarray:
-        noise = self._noise[noise_row * (self.n_units + 2):] if self._noise_on else self._noise
+    def _observation(self) -> np.ndarray:
+        obs = np.empty(self._obs_size, dtype=np.float32)
         K.build_observation(
             self._y, self._k * self.control_dt, self._task, self._err, self.preview_s, self._p_plant,
-            self._p_model, self._cp, noise, self._noise_on, self._p_meas, self._obs, self._obs_lo, self._obs_hi,
-            self.nominal.power.precharge_pressure_pa,
+            self._p_model, self._cp, self._noise, self._noise_on, self._p_meas, obs, self._obs_lo, self._obs_hi,
+            self._supply_scale,
         )
-        obs = self._obs.astype(np.float32)
-        self._last_obs = obs
-        return obs.copy()
+        self._last_obs = obs.copy()
+        return obs
 
     def _fill_initial_signals(self) -> None:
         from ..model.system import muscle_pressures
@@ -412,7 +408,7 @@ class MuscleArmEnv(gym.Env):
         s[K.SIG_REFERENCE] = ref
         s[K.SIG_SUPPLY] = supply
         s[K.SIG_KTH] = self._cp[C_KTH]
-        s[K.SIG_RECRUITMENT] = round(self._obs[-3] * self.n_units)
+        s[K.SIG_RECRUITMENT] = round(float(self._last_obs[-3]) * self.n_units)
         n, ns = self.n_units, self.n_spools
         s[K.N_SIG:K.N_SIG + n] = self._p_true
         s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[2 + n:2 + n + ns]

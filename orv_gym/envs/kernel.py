@@ -93,6 +93,50 @@ def measure(y, p_plant, pressures, noise, j, noise_on):
 
 
 @njit(cache=True)
+def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
+    """Agent action in [-1, 1] (clipped here) -> valve volts, volt offsets, or k_th (returned)."""
+    lo = cp[C_U_MIN]
+    hi = cp[C_U_MAX]
+    kth = cp[C_KTH]
+    for s in range(action.shape[0]):
+        a = min(max(action[s], -1.0), 1.0)
+        if mode == MODE_DIRECT:
+            action_v[s] = lo + 0.5 * (a + 1.0) * (hi - lo)
+        elif mode == MODE_RESIDUAL:
+            action_v[s] = residual_scale * a
+        else:
+            kth = kth_min + 0.5 * (a + 1.0) * (1.0 - kth_min)
+    return kth
+
+
+@njit(cache=True)
+def env_step(
+    y, quad, action, mode, residual_scale, kth_min, m, k0, dt, task,
+    p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
+    noise, noise_on, pressures_meas, pressures_true, u, action_v, sig, err_state,
+    preview, obs, obs_lo, obs_hi, supply_scale,
+):
+    """One ``env.step``: scale the action, run :func:`run_agent_step`, build the observation.
+
+    ``obs`` (float32) is left untouched when the state is no longer finite.
+    Returns the status.
+    """
+    kth = scale_action(action, mode, cp, residual_scale, kth_min, action_v)
+    status = run_agent_step(
+        y, quad, action_v, mode, kth, m, k0, dt, task, p_plant, p_model, cp, cs, scale, h_first, h_max,
+        ws, jac, wrr, piv, wss, noise, noise_on, pressures_meas, pressures_true, u, sig, err_state,
+    )
+    if status < 2:
+        k_end = k0 + int(sig[SIG_CONTROL_STEPS])
+        stride = pressures_meas.shape[0] + 2
+        build_observation(
+            y, k_end * dt, task, err_state, preview, p_plant, p_model, cp, noise[m * stride:], noise_on,
+            pressures_meas, obs, obs_lo, obs_hi, supply_scale,
+        )
+    return status
+
+
+@njit(cache=True)
 def run_agent_step(
     y, quad, action_v, mode, kth_action, m, k0, dt, task,
     p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,

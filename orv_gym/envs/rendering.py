@@ -124,6 +124,11 @@ def _radius_ratio(strain: float, cos0: float, sin0: float) -> float:
     return math.sqrt(max(s2, 0.0)) / sin0
 
 
+def _girth(ratio: float) -> float:
+    """Drawn half-width over the base half-width: follows the radius, compressed so thin muscles stay visible."""
+    return 0.5 + 0.5 * min(max(ratio, 0.0), 2.0)
+
+
 class ArmRenderer:
     """Draws frames of one arm system; see the module docstring.
 
@@ -335,7 +340,7 @@ class ArmRenderer:
             colour = pressure_colour(pressures[i] / self.reference_pressure_pa)
             taut = m >= Vb * (1.0 - 1e-9)
             if taut:
-                hw = hw0 * min(max(_radius_ratio(strain_b, cos0, sin0), 0.25), 1.9)
+                hw = hw0 * _girth(_radius_ratio(strain_b, cos0, sin0))
                 d.rectangle([x - 2, top, x + 2, GROUND_Y], fill=INK)  # end fittings' rod
                 d.ellipse([x - hw, top + 3, x + hw, GROUND_Y - 3], fill=colour, outline=INK, width=2)
             else:
@@ -344,9 +349,9 @@ class ArmRenderer:
                 excess = max(free_px - span, 0.0)
                 # a sine of k periods over the span has about this arc length excess
                 amp = span / (math.pi * SLACK_WAVES) * math.sqrt(excess / span)
-                hw = hw0 * min(max(_radius_ratio(x_free / l0, cos0, sin0), 0.25), 1.9) * 0.6
+                hw = hw0 * _girth(_radius_ratio(x_free / l0, cos0, sin0)) * 0.6
                 amp = min(amp, max(0.5 * sp - hw - 1.0, 0.0))
-                self._draw_slack(d, x, top + 3, GROUND_Y - 3, amp, hw, _blend(colour, BACKGROUND, 0.6))
+                self._draw_slack(d, x, top + 3, GROUND_Y - 3, amp, hw, _blend(colour, BACKGROUND, 0.5))
             if labels:
                 d.text((x, GROUND_Y + 10), f"{pressures[i] / 1e3:.0f}", fill=MUTED, font=small, anchor="ma")
         if labels:
