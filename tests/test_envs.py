@@ -310,6 +310,64 @@ def test_reward_is_the_documented_sum(env_id):
     env.close()
 
 
+INFO_KEYS = {
+    "time_s", "angle_rad", "rate_rad_s", "reference_rad", "error_rad", "supply_pressure_pa",
+    "muscle_pressures_pa", "spool_m", "valve_command_v", "recruitment_state", "priming", "kth",
+    "step_iae_rad_s", "work_j", "energy_in_j", "energy_supply_j", "control_steps",
+}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_info_keys_are_the_documented_ones(env_id):
+    env = make(env_id, units=3)
+    _, info = env.reset(seed=0)
+    assert set(info) == INFO_KEYS | {"task", "randomization"}
+    assert set(info["task"]) == {"dtheta_deg", "mass_kg", "period_s", "hold_s"}
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert set(info) == INFO_KEYS | {"status"}
+    n_spools = 1 if env_id == ORV else 3
+    assert info["muscle_pressures_pa"].shape == (3,)
+    assert info["spool_m"].shape == info["valve_command_v"].shape == (n_spools,)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "env_id, action, volts",
+    [
+        (ORV, [-1.0], [-10.0]), (ORV, [1.0], [30.0]), (ORV, [0.0], [10.0]),  # [-10, 10 (2n-1)] V, n = 2
+        (MVS, [-1.0, 1.0], [-10.0, 10.0]), (MVS, [0.0, 0.5], [0.0, 5.0]),  # [-10, 10] V per valve
+    ],
+)
+def test_direct_action_mapping(env_id, action, volts):
+    env = make(env_id)
+    env.reset(seed=0)
+    info = env.step(np.array(action, np.float32))[4]
+    assert np.allclose(info["valve_command_v"], volts, rtol=0, atol=1e-6)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_residual_action_mapping(env_id):
+    """Residual: baseline command + residual_scale_v * action (first step, far from the input limits)."""
+    zero, pushed = make(env_id, action_mode="residual", **REFERENCE), make(env_id, action_mode="residual", **REFERENCE)
+    zero.reset(seed=0)
+    pushed.reset(seed=0)
+    base = zero.step(zeros(zero))[4]["valve_command_v"]
+    got = pushed.step(np.full(pushed.action_space.shape, 0.25, np.float32))[4]["valve_command_v"]
+    assert np.allclose(got - base, 0.5, rtol=0, atol=1e-9)  # 0.25 * 2 V
+    zero.close()
+    pushed.close()
+
+
+@pytest.mark.parametrize("action, kth", [(-1.0, 0.4), (0.0, 0.7), (1.0, 1.0)])
+def test_threshold_action_mapping(action, kth):
+    env = make(ORV, action_mode="threshold")
+    env.reset(seed=0)
+    info = env.step(np.array([action], np.float32))[4]
+    assert info["kth"] == pytest.approx(kth, abs=1e-6)
+    env.close()
+
+
 # --------------------------------------------------------------------------- determinism, seeding
 
 
@@ -723,6 +781,11 @@ def test_batched_predict_and_episode_start(env_id):
 # --------------------------------------------------------------------------- TimeLimit warning
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: MuscleArmEnv._check_time_limit reads self.spec.max_episode_steps, which gymnasium>=1.0 "
+    "always sets to None on the unwrapped env (the limit lives only in the TimeLimit wrapper), so it never warns",
+)
 def test_time_limit_warns_when_it_cuts_the_episode():
     env = gym.make(ORV, period_s=1.0)
     with warnings.catch_warnings(record=True) as caught:

@@ -193,6 +193,8 @@ def run_agent_step(
     t_end = (k0 + steps_done) * dt
     ref, ref_rate, _ = half_cosine(t_end, task[T_INITIAL], task[T_RISE], task[T_PERIOD])
     supply_true = muscle_pressures(y, p_plant, pressures_true)
+    # reported with the state at t_end, as orv_gym.simulation samples it
+    k_state, priming = baseline_flags(t_end, supply_true, cp, p_model)
     sig[SIG_ANGLE] = y[0]
     sig[SIG_RATE] = y[1]
     sig[SIG_REFERENCE] = ref
