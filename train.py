@@ -29,7 +29,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: from the hyperparameters)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
-    p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    p.add_argument("--vec-env", choices=("dummy", "subproc", "batched"), default="dummy",
+                   help="dummy / subproc (SB3) or batched (all envs in one compiled call)")
     p.add_argument("--env-kwargs", default=None, help='JSON object or k=v,k=v, merged over the hyperparameters\' env_kwargs')
     p.add_argument("--hyperparams", default=None, help="YAML file (default: agents/hyperparams.yml)")
     p.add_argument("--eval-freq", type=int, default=10000, help="env steps between evaluations (0: none)")

@@ -247,7 +247,7 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec_env:
 
     if env_id not in gym.registry:
         raise TrainingError(f"unknown env id {env_id!r}; orv_gym registers {list(ENV_IDS)}")
-    classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
+    classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv, "batched": None}
     if vec_env not in classes:
         raise TrainingError(f"--vec-env must be one of {sorted(classes)}, got {vec_env!r}")
     wrapper = (lambda env: FixedConditions(env, conditions)) if conditions else None
@@ -255,6 +255,14 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec_env:
         gym.make(env_id, **env_kwargs).close()  # fail here, with the env's own message, not in a subprocess
     except (TypeError, ValueError) as exc:
         raise TrainingError(f"cannot make {env_id} with env kwargs {env_kwargs}: {exc}") from None
+    if vec_env == "batched" and not conditions:
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from .envs.sb3 import BatchedVecEnv
+
+        venv = BatchedVecEnv(env_id, n_envs, env_kwargs)
+        venv.seed(seed)
+        return VecMonitor(venv)
     return sb3_make_vec_env(
         env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, vec_env_cls=classes[vec_env],
         wrapper_class=wrapper,

@@ -356,8 +356,11 @@ class MuscleArmEnv(gym.Env):
             self._noise, self._noise_on, self._p_meas, self._p_true, self._u, self._action_v, self._sig,
             self._err, self.preview_s, obs, self._obs_lo, self._obs_hi, self._supply_scale,
         )
-        done_steps = int(self._sig[K.SIG_CONTROL_STEPS])
-        self._k += done_steps
+        return self._finish_step(status, obs)
+
+    def _finish_step(self, status: int, obs: np.ndarray):
+        """Bookkeeping after the compiled step (shared with the batched env)."""
+        self._k += int(self._sig[K.SIG_CONTROL_STEPS])
         self._steps += 1
         terminated = status != 0
         truncated = (not terminated) and self._k >= self._total_steps
