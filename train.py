@@ -111,6 +111,10 @@ def build_envs(config: T.RunConfig):
     env = T.make_vec_env(config.env_id, config.n_envs, config.seed, config.env_kwargs, config.vec_env)
     eval_env = T.make_vec_env(config.env_id, 1, config.seed + 10_000, config.env_kwargs, "dummy",
                               conditions=config.eval_conditions)
+    if config.vec_env == "batched":
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        eval_env = VecMonitor(eval_env)  # the same wrapper type as the training env
     if config.normalize:
         env = VecNormalize(env, **config.normalize)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,

@@ -1,0 +1,137 @@
+"""The batched environments: equal to separate envs bit for bit, the VectorEnv contract, the SB3 adapter."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import orv_gym  # noqa: F401
+from orv_gym.envs.sb3 import BatchedVecEnv
+from orv_gym.envs.vector import MuscleArmVectorEnv
+
+IDS = ["orv_gym/ORVArm-v0", "orv_gym/MVSArm-v0"]
+KW = {"obs_noise": {"angle_rad": 1e-4, "pressure_pa": 500.0}, "randomize": {"tip_mass": (0.9, 1.1)}}
+
+
+def _separate_rollout(env_id, n, seed, actions, **kwargs):
+    """N gym.make envs with Gymnasium's NEXT_STEP autoreset done by hand."""
+    envs = [gym.make(env_id, **kwargs) for _ in range(n)]
+    obs0 = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)])
+    pending = [False] * n
+    out = []
+    for a in actions:
+        row = []
+        for i, env in enumerate(envs):
+            if pending[i]:
+                o, info = env.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, info = env.step(a[i])
+            pending[i] = te or tr
+            row.append((o, r, te, tr, info))
+        out.append(row)
+    return obs0, out
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", ["direct", "residual", "threshold"])
+def test_batched_equals_separate_envs_bit_for_bit(env_id, mode):
+    n, steps = 3, 230
+    kwargs = {"action_mode": mode, "agent_dt": 0.005, **KW}
+    venv = gym.make_vec(env_id, num_envs=n, **kwargs)
+    assert isinstance(venv, MuscleArmVectorEnv)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    rng = np.random.default_rng(1)
+    actions = (0.2 * rng.uniform(-1, 1, (steps,) + venv.action_space.shape)).astype(np.float32)
+    obs, _ = venv.reset(seed=11)
+    obs0, expected = _separate_rollout(env_id, n, 11, actions, **kwargs)
+    assert np.array_equal(obs, obs0)
+    ends = 0
+    for k in range(steps):
+        obs, rew, term, trunc, info = venv.step(actions[k])
+        for i in range(n):
+            o, r, te, tr, inf = expected[k][i]
+            assert np.array_equal(obs[i], o), (k, i)
+            assert rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
+            if "angle_rad" in inf:
+                assert info["_angle_rad"][i]
+                assert info["angle_rad"][i] == inf["angle_rad"]
+                assert np.array_equal(info["muscle_pressures_pa"][i], inf["muscle_pressures_pa"])
+            ends += te or tr
+    assert ends >= n  # several episodes, so autoresets were exercised
+
+
+def test_vector_api_shapes_dtypes_and_seeding():
+    venv = gym.make_vec("orv_gym/MVSArm-v0", num_envs=4)
+    obs, info = venv.reset(seed=0)
+    assert obs.shape == (4,) + venv.single_observation_space.shape and obs.dtype == np.float32
+    assert venv.action_space.shape == (4, 2)
+    assert info["task"]["dtheta_deg"].shape == (4,)
+    obs2, rew, term, trunc, info = venv.step(np.zeros((4, 2), np.float32))
+    assert rew.shape == (4,) and term.dtype == bool and trunc.dtype == bool
+    assert venv.observation_space.contains(obs2)
+    again, _ = venv.reset(seed=0)
+    assert np.array_equal(again, obs)
+    other, _ = venv.reset(seed=1)
+    assert not np.array_equal(other, obs)
+    # per-env seeds: sub-env i of seed s is a single env seeded s + i
+    single = gym.make("orv_gym/MVSArm-v0")
+    assert np.array_equal(single.reset(seed=2)[0], venv.reset(seed=[2, 3, 4, 5])[0][0])
+
+
+def test_same_step_autoreset_reports_the_final_observation():
+    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP,
+                        action_mode="residual", agent_dt=0.005, dtheta_deg=20.0, mass_kg=2.2)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    venv.reset(seed=0)
+    for _ in range(100):
+        obs, rew, term, trunc, info = venv.step(np.zeros((2, 1), np.float32))
+    assert trunc.all()
+    assert info["_final_obs"].all()
+    final = info["final_obs"]
+    assert final.shape[0] == 2
+    assert not np.array_equal(final[0], obs[0])  # obs is already the next episode's first
+
+
+@pytest.mark.parametrize("bad,match", [
+    (np.zeros((3, 1), np.float32), "shape"),
+    (np.array([[np.nan], [0.0]], np.float32), "finite"),
+    (np.array([[np.inf], [0.0]], np.float32), "finite"),
+])
+def test_bad_actions_are_rejected(bad, match):
+    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        venv.step(bad)
+
+
+def test_step_before_reset_and_bad_num_envs():
+    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 1), np.float32))
+    with pytest.raises(ValueError, match="num_envs"):
+        MuscleArmVectorEnv(0)
+
+
+def test_sb3_adapter_matches_the_vector_env_and_trains():
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    kwargs = {"action_mode": "residual", "agent_dt": 0.005, "dtheta_deg": 20.0, "mass_kg": 2.2}
+    adapter = BatchedVecEnv("orv_gym/ORVArm-v0", 2, kwargs)
+    adapter.seed(3)
+    obs = adapter.reset()
+    ref = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2, **kwargs)
+    ref_obs, _ = ref.reset(seed=3)
+    assert np.array_equal(obs, ref_obs)
+    for _ in range(100):
+        obs, rew, dones, infos = adapter.step(np.zeros((2, 1), np.float32))
+    assert dones.all()
+    assert infos[0]["TimeLimit.truncated"] is True
+    assert infos[0]["terminal_observation"].shape == obs.shape[1:]
+    model = SAC("MlpPolicy", VecMonitor(adapter), learning_starts=20, buffer_size=500, batch_size=16,
+                policy_kwargs={"net_arch": [8, 8]}, seed=0)
+    model.learn(60)
+    assert model.num_timesteps >= 60
