@@ -109,8 +109,9 @@ def load_hyperparams(path: str | Path | None, env_id: str, algo: str) -> dict[st
         raise TrainingError(f"hyperparameter file {path} is not valid YAML: {exc}") from None
     if not isinstance(table, dict):
         raise TrainingError(f"hyperparameter file {path} must map env ids to algorithms")
-    section = table.get(env_id) or table.get("default") or {}
-    entry = section.get(algo)
+    entry = (table.get(env_id) or {}).get(algo)
+    if entry is None:
+        entry = (table.get("default") or {}).get(algo)
     if entry is None:
         raise TrainingError(f"{path} has no hyperparameters for algo {algo!r} under {env_id!r} or 'default'")
     return dict(entry)
