@@ -781,18 +781,12 @@ def test_batched_predict_and_episode_start(env_id):
 # --------------------------------------------------------------------------- TimeLimit warning
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: MuscleArmEnv._check_time_limit reads self.spec.max_episode_steps, which gymnasium>=1.0 "
-    "always sets to None on the unwrapped env (the limit lives only in the TimeLimit wrapper), so it never warns",
-)
-def test_time_limit_warns_when_it_cuts_the_episode():
-    env = gym.make(ORV, period_s=1.0)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        env.reset(seed=0)
-    messages = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
-    assert any("1000" in m for m in messages), messages
+def test_registered_time_limit_is_the_default_episode_and_can_be_lifted():
+    """Gymnasium >= 1.0 hides the TimeLimit from the env, so the limit is documented, not detected."""
+    assert gym.spec(ORV).max_episode_steps == 500
+    env = gym.make(ORV, period_s=1.0, action_mode="residual")
+    steps = run_episode(env, lambda obs: zeros(env), seed=0)
+    assert len(steps) == 500 and steps[-1][3]  # cut by the registered TimeLimit, as documented
     env.close()
 
 

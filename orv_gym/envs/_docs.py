@@ -70,9 +70,12 @@ COMMON = """
 
     * Termination: a physical failure only: the bundle leaves the ideal
       muscle's valid strain window, or the state stops being finite.
-    * Truncation: the end of the reference (`period + hold_s`). The registered
-      `max_episode_steps` is 500 (the default 0.5 s at 1 ms); the env warns if a
-      TimeLimit would cut a longer configured episode.
+    * Truncation: the end of the reference (`period + hold_s`), by the env
+      itself. The registered `max_episode_steps` is 500 (the default 0.5 s at
+      1 ms). For longer episodes (a longer `period_s`, a `hold_s`, a smaller
+      `control_dt`) pass `max_episode_steps=N` (or -1) to `gym.make`: the
+      registered TimeLimit would cut them, and since Gymnasium 1.0 an env cannot
+      see the TimeLimit around it to warn you.
 
     ## Arguments
 

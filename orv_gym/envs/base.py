@@ -214,7 +214,6 @@ class MuscleArmEnv(gym.Env):
         self._steps = 0
         self._needs_reset = True
         self._done = False
-        self._warned_time_limit = False
         self._renderer = None
         self.plant: SystemParams | None = None
         self.task: ArmTask | None = None
@@ -252,7 +251,6 @@ class MuscleArmEnv(gym.Env):
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        self._check_time_limit()
         rng = self.np_random
         options = dict(options or {})
         unknown = set(options) - {"dtheta_deg", "mass_kg", "period_s"}
@@ -317,18 +315,6 @@ class MuscleArmEnv(gym.Env):
             return float(value)
         lo, hi = bounds
         return lo if lo == hi else float(rng.uniform(lo, hi))
-
-    def _check_time_limit(self) -> None:
-        spec = getattr(self, "spec", None)
-        limit = None if spec is None else spec.max_episode_steps
-        if limit is not None and limit < self._max_agent_steps and not self._warned_time_limit:
-            self._warned_time_limit = True
-            warnings.warn(
-                f"the TimeLimit of {limit} steps cuts episodes that last up to {self._max_agent_steps} steps "
-                f"(period up to {self.period_range[1]} s, hold {self.hold_s} s, agent_dt {self.agent_dt} s); "
-                f"pass max_episode_steps={self._max_agent_steps} (or -1) to gym.make",
-                stacklevel=3,
-            )
 
     def step(self, action):
         if self._needs_reset:
