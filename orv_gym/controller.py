@@ -50,7 +50,9 @@ C_REF_RISE = 10
 C_REF_PERIOD = 11
 C_U_MIN = 12
 C_U_MAX = 13
-N_CTRL = 14
+C_SKIP_UNIT = 14  # MVS only: 0-based unit taken out of the order (-1: none)
+C_SKIP_FROM = 15  # s: from when (the controller is told of the failure then)
+N_CTRL = 16
 
 # controller state vector
 CS_INTEGRAL = 0
@@ -153,6 +155,14 @@ def _priming_offset(primed_pressure, taut, cp, p):
 
 
 @njit(cache=True)
+def _unit_of(logical, skip):
+    """Physical unit of logical unit ``logical`` when unit ``skip`` is out of the order (-1: none)."""
+    if skip >= 0 and logical >= skip:
+        return logical + 1
+    return logical
+
+
+@njit(cache=True)
 def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     """Valve commands (V) into ``u``; updates controller state ``cs``.
 
@@ -165,17 +175,23 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     ps = max(supply_p, _DP_FLOOR)
     tol = p[L.P_HYST_TRAVEL]
 
+    # MVS skipping a failed unit: logical unit l drives physical unit unit_of(l)
+    skip = -1
+    if not orv and cp[C_SKIP_UNIT] >= 0.0 and t >= cp[C_SKIP_FROM]:
+        skip = int(cp[C_SKIP_UNIT])
+    n_order = n - 1 if skip >= 0 else n
+
     p_req, _ = required_pressure(t, cp, p)
     k = 1
-    while k < n and p_req >= k * ps:
+    while k < n_order and p_req >= k * ps:
         k += 1
     kth = cp[C_KTH]
-    priming = k < n and kth < 1.0 and p_req >= (k - 1 + kth) * ps
+    priming = k < n_order and kth < 1.0 and p_req >= (k - 1 + kth) * ps
     if k != int(cs[CS_STATE]) or (1.0 if priming else 0.0) != cs[CS_PRIMING]:
         cs[CS_PRIMED_TAUT] = 0.0
     cs[CS_STATE] = k
     cs[CS_PRIMING] = 1.0 if priming else 0.0
-    if priming and muscle_p[k] >= cp[C_DETECT]:
+    if priming and muscle_p[_unit_of(k, skip)] >= cp[C_DETECT]:
         cs[CS_PRIMED_TAUT] = 1.0
 
     ref, _, _ = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
@@ -201,28 +217,34 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
         controlled_raw = u_raw
     else:
         lo, hi = -10.0, 10.0
-        for j in range(n):
-            u[j] = hi if j < k - 1 else lo
-            if j != k - 1 and not (priming and j == k):
-                _direction(cs, j, width if j < k - 1 else -width, tol)
+        controlled = _unit_of(k - 1, skip)
+        primed = _unit_of(k, skip) if priming else -1
+        for logical in range(n_order):
+            j = _unit_of(logical, skip)
+            u[j] = hi if logical < k - 1 else lo
+            if j != controlled and j != primed:
+                _direction(cs, j, width if logical < k - 1 else -width, tol)
+        if skip >= 0:
+            u[skip] = lo  # the failed unit's valve vents
+            _direction(cs, skip, -width, tol)
         xm = required_opening(t - dt, k, False, ps, cp, p)
         x0 = required_opening(t, k, False, ps, cp, p)
         xp = required_opening(t + dt, k, False, ps, cp, p)
-        direction = _direction(cs, k - 1, x0, tol)
+        direction = _direction(cs, controlled, x0, tol)
         u_raw = spool_voltage(x0, (xp - xm) / (2.0 * dt), (xp - 2.0 * x0 + xm) / (dt * dt), direction, p)
         u_raw += feedback
-        u[k - 1] = min(max(u_raw, lo), hi)
+        u[controlled] = min(max(u_raw, lo), hi)
         controlled_raw = u_raw
         if priming:
             xm = required_opening(t - dt, k + 1, True, ps, cp, p)
             x0 = required_opening(t, k + 1, True, ps, cp, p)
             xp = required_opening(t + dt, k + 1, True, ps, cp, p)
-            offset = _priming_offset(muscle_p[k], cs[CS_PRIMED_TAUT], cp, p)
-            direction = _direction(cs, k, x0 + offset, tol)
+            offset = _priming_offset(muscle_p[primed], cs[CS_PRIMED_TAUT], cp, p)
+            direction = _direction(cs, primed, x0 + offset, tol)
             u_prime = spool_voltage(
                 x0 + offset, (xp - xm) / (2.0 * dt), (xp - 2.0 * x0 + xm) / (dt * dt), direction, p
             )
-            u[k] = min(max(u_prime, lo), hi)
+            u[primed] = min(max(u_prime, lo), hi)
 
     # conditional integration: no integration while saturated in the error's direction
     windup = (controlled_raw > hi and error > 0.0) or (controlled_raw < lo and error < 0.0)
@@ -256,6 +278,8 @@ def pack_controller(
     lo, hi = L.input_limits(params)
     cp[C_U_MIN] = lo
     cp[C_U_MAX] = hi
+    cp[C_SKIP_UNIT] = -1.0
+    cp[C_SKIP_FROM] = np.inf
     return cp
 
 
@@ -306,6 +330,21 @@ class BaselineController:
         self._cp[C_REF_INITIAL] = initial_angle_rad
         self._cp[C_REF_RISE] = rise_rad
         self._cp[C_REF_PERIOD] = period_s
+
+    def skip_unit(self, unit: int | None, from_s: float = 0.0) -> None:
+        """MVS only: take a failed unit (0-based) out of the recruitment order from ``from_s`` on."""
+        if unit is None:
+            self._cp[C_SKIP_UNIT] = -1.0
+            self._cp[C_SKIP_FROM] = np.inf
+            return
+        if self.model.valve_type != "mvs":
+            raise ValueError("only the MVS can skip a unit: the ORV's ports recruit in a fixed order")
+        if not (isinstance(unit, (int, np.integer)) and 0 <= unit < self.model.n_units):
+            raise ValueError(f"unit must be in 0..{self.model.n_units - 1}, got {unit!r}")
+        if self.model.n_units < 2:
+            raise ValueError("skipping needs at least two units")
+        self._cp[C_SKIP_UNIT] = float(unit)
+        self._cp[C_SKIP_FROM] = float(from_s)
 
     def set_kth(self, kth: float) -> None:
         if not (math.isfinite(kth) and 0.0 < kth <= 1.0):

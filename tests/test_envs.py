@@ -321,7 +321,7 @@ INFO_KEYS = {
 def test_info_keys_are_the_documented_ones(env_id):
     env = make(env_id, units=3)
     _, info = env.reset(seed=0)
-    assert set(info) == INFO_KEYS | {"task", "randomization"}
+    assert set(info) == INFO_KEYS | {"task", "randomization", "faults"}
     assert set(info["task"]) == {"dtheta_deg", "mass_kg", "period_s", "hold_s"}
     _, _, _, _, info = env.step(env.action_space.sample())
     assert set(info) == INFO_KEYS | {"status"}

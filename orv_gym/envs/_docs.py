@@ -96,6 +96,14 @@ COMMON = """
       from `np_random`): `tip_mass`, `precharge_pressure`, `bulk_modulus`, `nominal_flow`.
       The baseline keeps the nominal model (model error).
     * `preview_s` ((0.01, 0.02, 0.05, 0.1)): reference preview horizons.
+    * `faults` (None): a dict or a scenario name (`orv_gym.envs.faults.NAMED_SCENARIOS`):
+      a failed muscle (`{"muscle": {"unit": k, "kind": "leak" | "burst", "size": 0.05,
+      "onset_s": t or (lo, hi), "skip": bool}}`; `skip` makes the MVS baseline vent the
+      failed unit and recruit the next in its place, the ORV cannot skip), `sensor_bias`
+      (`{"angle_rad": b, "pressure_pa": b}`), `supply_droop` (pre-charge factor), `payload`
+      (`{"factor": f, "time_s": t}`: the tip mass steps mid-episode), `valve`
+      (`{"flow_factor": f, "hysteresis_factor": f}`). Values or (low, high) ranges drawn
+      per episode from `np_random`; all off by default. See `orv_gym/envs/faults.py`.
     * `solver_substeps` (4), `solver_tolerance` (1.0): the fast solver (docs/model.md).
     * `render_mode` (None | "rgb_array" | "human"); `metadata["render_fps"]` = 1 / agent_dt.
 
@@ -105,7 +113,8 @@ COMMON = """
     `supply_pressure_pa`, `muscle_pressures_pa` (array), `spool_m` (array),
     `valve_command_v` (array), `recruitment_state`, `priming`, `kth`,
     `step_iae_rad_s`, `work_j`, `energy_in_j` (the spec's E_in), `energy_supply_j`,
-    `control_steps`, and `status` after a step; `task` and `randomization` after reset.
+    `control_steps`, and `status` after a step; `task`, `randomization` and `faults`
+    (what was drawn) after reset.
 
     ## Version History
 

@@ -18,6 +18,7 @@ from ..model.initial import initial_state
 from ..params import PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
 from ..simulation import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
 from . import kernel as K
+from .faults import BURST_PORTS, parse_faults
 
 ACTION_MODES = ("direct", "residual", "threshold")
 # randomization factors: name -> dotted parameter they multiply
@@ -85,6 +86,7 @@ class MuscleArmEnv(gym.Env):
         obs_noise: dict[str, float] | None = None,
         randomize: dict[str, Sequence[float]] | None = None,
         preview_s: Sequence[float] = DEFAULT_PREVIEW_S,
+        faults: dict[str, Any] | str | None = None,
         solver_substeps: int = SolverParams.substeps,
         solver_tolerance: float = SolverParams.tolerance,
         render_mode: str | None = None,
@@ -153,11 +155,15 @@ class MuscleArmEnv(gym.Env):
                 raise ValueError(f"obs_noise[{key!r}] must be a standard deviation >= 0, got {value!r}")
             self.obs_noise[key] = float(value)
         self._noise_on = any(v > 0 for v in self.obs_noise.values())
+        self._bias = None
         self.randomize: dict[str, tuple[float, float]] = {}
         for key, value in (randomize or {}).items():
             if key not in RANDOMIZABLE:
                 raise ValueError(f"unknown randomize key {key!r}; known: {sorted(RANDOMIZABLE)}")
             self.randomize[key] = _range(f"randomize[{key!r}]", value)
+        self.faults = parse_faults(faults, self.n_units)
+        self._skip = self.faults.muscle_skip and self.valve_type == "mvs" and self.faults.muscle_unit is not None
+        self._noise_on = self._noise_on or self.faults.any_sensor_bias
         self.preview_s = np.asarray(preview_s, dtype=float)
         if self.preview_s.ndim != 1 or not np.all(np.isfinite(self.preview_s)) or np.any(self.preview_s <= 0):
             raise ValueError(f"preview_s must be a list of positive times, got {preview_s!r}")
@@ -270,20 +276,25 @@ class MuscleArmEnv(gym.Env):
             name = RANDOMIZABLE[key]
             group, field = name.split(".")
             overrides[name] = getattr(getattr(model, group), field) * factor
+        fault_draws = self._draw_faults(rng, model, overrides)
         plant = model.with_overrides(**overrides).validate() if overrides else model
         self.plant, self.model, self.randomization = plant, model, factors
         self._p_plant = L.pack_params(plant)
-        self._p_model = L.pack_params(model) if overrides else self._p_plant
+        self._p_model = L.pack_params(model) if overrides else self._p_plant.copy()
+        self._arm_faults(plant, fault_draws)
         self._scale = error_scale(self._p_plant, self.solver.tolerance)
         self._h_max = self.control_dt / self.solver.substeps
         self._h_first[0] = np.inf
         self._controller = BaselineController(
             model, ControllerParams(kth=self.kth), self.control_dt, task.initial_angle_rad, task.rise_rad, period
         )
+        if self._skip:
+            self._controller.skip_unit(self.faults.muscle_unit, fault_draws["muscle_onset_s"])
         self._cp = self._controller._cp
         self._cs = self._controller._cs
+        known_failed = self.faults.muscle_unit if (self._skip and fault_draws.get("muscle_onset_s") == 0.0) else None
         try:
-            y0, _ = initial_state(plant, task.initial_angle_rad)
+            y0, _ = initial_state(plant, task.initial_angle_rad, skipped_unit=known_failed)
         except ParameterError as exc:
             raise ValueError(str(exc)) from None
         self._y[:] = y0
@@ -302,9 +313,62 @@ class MuscleArmEnv(gym.Env):
         info = self._info()
         info["task"] = {"dtheta_deg": rise, "mass_kg": mass, "period_s": period, "hold_s": self.hold_s}
         info["randomization"] = dict(factors)
+        info["faults"] = dict(fault_draws)
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _draw_faults(self, rng, model: SystemParams, overrides: dict[str, float]) -> dict[str, Any]:
+        """Draw this episode's faults (only those configured touch ``np_random``); plant overrides in place."""
+        f = self.faults
+        draws: dict[str, Any] = {}
+
+        def pick(bounds):
+            lo, hi = bounds
+            return lo if lo == hi else float(rng.uniform(lo, hi))
+
+        if f.muscle_unit is not None:
+            draws["muscle_unit"] = f.muscle_unit + 1
+            draws["muscle_kind"] = f.muscle_kind
+            draws["muscle_onset_s"] = pick(f.muscle_onset)
+        if f.any_sensor_bias:
+            draws["angle_bias_rad"] = pick(f.angle_bias)
+            draws["pressure_bias_pa"] = pick(f.pressure_bias)
+            self._bias = np.array([draws["angle_bias_rad"]] + [draws["pressure_bias_pa"]] * (self.n_units + 1))
+        if f.supply_droop is not None:
+            draws["supply_droop"] = pick(f.supply_droop)
+            base = overrides.get("power.precharge_pressure_pa", model.power.precharge_pressure_pa)
+            overrides["power.precharge_pressure_pa"] = base * draws["supply_droop"]
+        if f.flow_factor is not None:
+            draws["valve_flow_factor"] = pick(f.flow_factor)
+            base = overrides.get("valve.nominal_flow_m3_s", model.valve.nominal_flow_m3_s)
+            overrides["valve.nominal_flow_m3_s"] = base * draws["valve_flow_factor"]
+        if f.hysteresis_factor is not None:
+            draws["valve_hysteresis_factor"] = pick(f.hysteresis_factor)
+            overrides["valve.hysteresis_fraction"] = model.valve.hysteresis_fraction * draws["valve_hysteresis_factor"]
+        if f.payload_factor is not None:
+            draws["payload_factor"] = pick(f.payload_factor)
+            draws["payload_time_s"] = pick(f.payload_time)
+        return draws
+
+    def _arm_faults(self, plant: SystemParams, draws: dict[str, Any]) -> None:
+        """Write the muscle fault and the payload step into the plant vector (the kernel starts them)."""
+        p = self._p_plant
+        f = self.faults
+        if f.muscle_unit is not None:
+            port = plant.valve.flow_coefficient * plant.valve.rated_stroke_m
+            coeff = port * (BURST_PORTS if f.muscle_kind == "burst" else f.muscle_size)
+            p[L.P_FAULT_UNIT] = f.muscle_unit
+            p[L.P_FAULT_COEFF] = coeff
+            p[L.P_FAULT_ONSET] = draws["muscle_onset_s"]
+            if draws["muscle_onset_s"] == 0.0:
+                p[L.P_LEAK0 + f.muscle_unit] = coeff
+                p[L.P_FAULT_ONSET] = math.inf
+        if f.payload_factor is not None:
+            stepped = plant.with_overrides(**{"arm.tip_mass_kg": plant.arm.tip_mass_kg * draws["payload_factor"]})
+            p[L.P_PAYLOAD_TIME] = draws["payload_time_s"]
+            p[L.P_PAYLOAD_GRAV] = stepped.arm.gravity_torque_nm
+            p[L.P_PAYLOAD_INERTIA] = stepped.arm.inertia_kgm2
 
     @staticmethod
     def _draw(rng, name, options, bounds) -> float:
@@ -374,6 +438,8 @@ class MuscleArmEnv(gym.Env):
             return
         stride = self.n_units + 2
         draws = self.np_random.standard_normal((rows, stride)) * self._noise_std
+        if self._bias is not None:
+            draws += self._bias
         self._noise[: rows * stride] = draws.ravel()
 
     def _observation(self) -> np.ndarray:

@@ -78,6 +78,18 @@ def baseline_flags(t, supply_p, cp, p):
 
 
 @njit(cache=True)
+def apply_due_faults(t, p):
+    """Start a pending muscle leak / payload step whose time has come (they live in the plant vector)."""
+    if t >= p[L.P_FAULT_ONSET] - 1e-12:
+        p[L.P_LEAK0 + int(p[L.P_FAULT_UNIT])] = p[L.P_FAULT_COEFF]
+        p[L.P_FAULT_ONSET] = math.inf
+    if t >= p[L.P_PAYLOAD_TIME] - 1e-12:
+        p[L.P_GRAV_AMP] = p[L.P_PAYLOAD_GRAV]
+        p[L.P_INERTIA] = p[L.P_PAYLOAD_INERTIA]
+        p[L.P_PAYLOAD_TIME] = math.inf
+
+
+@njit(cache=True)
 def measure(y, p_plant, pressures, noise, j, noise_on):
     """Sensor readings (angle, supply pressure, muscle pressures) with the j-th noise draw."""
     n = pressures.shape[0]
@@ -165,6 +177,7 @@ def run_agent_step(
         cp[C_KTH] = kth_action
     for j in range(m):
         t = (k0 + j) * dt
+        apply_due_faults(t, p_plant)
         angle_m, supply_m = measure(y, p_plant, pressures_meas, noise, j, noise_on)
         if mode == MODE_DIRECT:
             for s in range(ns):

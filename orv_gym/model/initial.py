@@ -12,7 +12,10 @@ from .muscle import active_area, volume
 
 
 def initial_state(
-    params: SystemParams, initial_angle: float, prescribed_spool_velocity: float | None = None
+    params: SystemParams,
+    initial_angle: float,
+    prescribed_spool_velocity: float | None = None,
+    skipped_unit: int | None = None,
 ) -> tuple[np.ndarray, int]:
     """State at rest holding the arm at ``initial_angle``; returns (y0, initial recruitment state).
 
@@ -24,6 +27,9 @@ def initial_state(
 
     For the bench (hanging load on its stop, prescribed spool) every muscle is
     taut at zero pressure and the spool starts where no port sees supply.
+
+    ``skipped_unit`` (0-based, MVS only): a unit known to have failed from the
+    start: it holds nothing and its valve vents; the others recruit in order.
     """
     params.validate()
     mu, arm, pw, va = params.muscle, params.arm, params.power, params.valve
@@ -40,19 +46,24 @@ def initial_state(
     Ab = active_area(xb, *args)
     supply = pw.precharge_pressure_pa
 
+    if skipped_unit is not None and (params.valve_type != "mvs" or not 0 <= skipped_unit < n):
+        raise ParameterError(f"skipped_unit must be an MVS unit in 0..{n - 1}, got {skipped_unit!r}")
+    order = [j for j in range(n) if j != skipped_unit]  # physical units in recruitment order
+    n_order = len(order)
     pressures = np.zeros(n)
     k0 = 1
     if not hanging:
         needed = arm.gravity_torque_nm * math.cos(q0) / arm.lever_m / Ab
-        if needed > n * supply:
+        if needed > n_order * supply:
             raise ParameterError(
                 f"the muscles cannot hold the arm at {math.degrees(q0):.2f} deg: it needs "
-                f"{needed / 1e3:.0f} kPa in total, {n} units at {supply / 1e3:.0f} kPa give "
-                f"{n * supply / 1e3:.0f} kPa (tip_mass_kg={arm.tip_mass_kg!r})"
+                f"{needed / 1e3:.0f} kPa in total, {n_order} units at {supply / 1e3:.0f} kPa give "
+                f"{n_order * supply / 1e3:.0f} kPa (tip_mass_kg={arm.tip_mass_kg!r})"
             )
-        k0 = min(int(needed // supply) + 1, n)
-        pressures[: k0 - 1] = supply
-        pressures[k0 - 1] = needed - (k0 - 1) * supply
+        k0 = min(int(needed // supply) + 1, n_order)
+        for logical in range(k0 - 1):
+            pressures[order[logical]] = supply
+        pressures[order[k0 - 1]] = needed - (k0 - 1) * supply
     y[0] = q0
     y[sl["fluid_volume"]] = Vb * np.exp(pressures / mu.bulk_modulus_pa)
 
@@ -69,11 +80,13 @@ def initial_state(
         # offset at rest), short of it by f_hs with the Dahl model
         dahl = va.hysteresis_model == "dahl"
         full = (1.0 - va.hysteresis_fraction) * w if dahl else w
-        for j in range(n):
-            if j < k0 - 1:
+        for logical, j in enumerate(order):
+            if logical < k0 - 1:
                 spool[j], hyst[j] = full, (1.0 if dahl else 0.0)
-            elif j > k0 - 1:
+            elif logical > k0 - 1:
                 spool[j], hyst[j] = -full, (-1.0 if dahl else 0.0)
+        if skipped_unit is not None:
+            spool[skipped_unit], hyst[skipped_unit] = -full, (-1.0 if dahl else 0.0)
     y[sl["gas_volume"]] = pw.initial_gas_volume_m3
     if pw.supply == "pump":
         speed, current = pw.steady_pump_state(pw.precharge_pressure_pa)

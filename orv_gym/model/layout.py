@@ -69,9 +69,20 @@ P_S_MIN = 41
 P_S_MAX = 42
 P_HYST_MODEL = 43  # 0 tanh regularization, 1 Dahl
 P_HYST_VELOCITY = 44  # m/s, tanh regularization velocity
-N_PARAMS = 45
+N_PARAMS = 45 + 16 + 6
 HYST_TANH = 0
 HYST_DAHL = 1
+# faults (set by the environments; zero in the nominal model): a leak orifice
+# from each muscle to the reservoir, Q_leak = c_leak g(P), with c_leak in
+# m^3/(s sqrt(Pa)); a pending leak that starts at a given time; a payload step
+P_MAX_UNITS = 16
+P_LEAK0 = 45  # .. P_LEAK0 + 15: active leak coefficient per muscle
+P_FAULT_ONSET = P_LEAK0 + P_MAX_UNITS  # s; a pending leak starts here (inf: none)
+P_FAULT_UNIT = P_FAULT_ONSET + 1
+P_FAULT_COEFF = P_FAULT_ONSET + 2
+P_PAYLOAD_TIME = P_FAULT_ONSET + 3  # s; the tip mass steps here (inf: never)
+P_PAYLOAD_GRAV = P_FAULT_ONSET + 4  # gravity torque amplitude after the step
+P_PAYLOAD_INERTIA = P_FAULT_ONSET + 5  # inertia after the step
 
 VALVE_ORV = 0
 VALVE_MVS = 1
@@ -189,4 +200,6 @@ def pack_params(params: SystemParams, spool_mode: int = SPOOL_DYNAMIC) -> np.nda
     s_min, s_max = spool_limits(params)
     p[P_S_MIN] = s_min
     p[P_S_MAX] = s_max
+    p[P_FAULT_ONSET] = np.inf
+    p[P_PAYLOAD_TIME] = np.inf
     return p

@@ -168,14 +168,16 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
         gr = orifice_g(work[o_P + i], dp_tr)
         gr1 = orifice_g_slope(work[o_P + i], dp_tr)
         work[o_Qs + i] = cv * work[o_S + i] * gs
-        work[o_Qr + i] = cv * work[o_R + i] * gr
+        # venting: the port's reservoir opening plus a leak (a failed muscle), if any
+        vent = cv * work[o_R + i] + p[L.P_LEAK0 + i]
+        work[o_Qr + i] = vent * gr
         work[o_Q + i] = work[o_Qs + i] - work[o_Qr + i]
         work[o_dQsdP + i] = -cv * work[o_S + i] * gs1
         work[o_dQsds + i] = cv * work[o_dS + i] * gs
-        work[o_dQdP + i * n + i] = work[o_dQsdP + i] - cv * work[o_R + i] * gr1
+        work[o_dQdP + i * n + i] = work[o_dQsdP + i] - vent * gr1
         work[o_dQdPs + i] = cv * work[o_S + i] * gs1
         work[o_dQds + i] = work[o_dQsds + i] - cv * work[o_dR + i] * gr
-        work[o_dQrdP + i] = cv * work[o_R + i] * gr1
+        work[o_dQrdP + i] = vent * gr1
         work[o_dQrds + i] = cv * work[o_dR + i] * gr
 
     if orv and rule != L.RULE_NONE:
