@@ -27,6 +27,7 @@ from typing import Sequence
 
 from orv_gym import evaluation as E
 from orv_gym.params import LPM
+from orv_gym.envs.faults import NAMED_SCENARIOS
 from orv_gym.simulation import KTH_SWEEP, QN_SWEEP_LPM
 
 
@@ -74,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="also write PNG figures into --out")
     p.add_argument("--keep-randomization", action="store_true",
                    help="keep a run's obs_noise / randomize env kwargs (default: removed, nominal plant for all)")
+    p.add_argument("--faults", default=None,
+                   help="comma list of fault scenarios (orv_gym.envs.faults.NAMED_SCENARIOS, e.g. "
+                        "burst_unit1,burst_unit1_noskip) to run every policy on as well; 'skip' variants let the "
+                        "MVS baseline take the failed unit out of its order, the ORV cannot")
     p.add_argument("--study", choices=["paper"], help="paper: the study's parametric studies with the baseline")
     p.add_argument("--docs", default="docs", help="with --study: folder for reproduction.md and figures/ (default docs)")
     p.add_argument("--no-progress", action="store_true", help="no progress counter on stderr")
@@ -137,6 +142,17 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
     return checked, notes
 
 
+def faults_section(rows, fault_names) -> str:
+    """summary.md tables for the fault scenarios (same columns as the nominal averaged table)."""
+    parts = ["", "## Fault scenarios", "",
+             "Each table averages the same grid with the fault on (orv_gym/envs/faults.py); ratios are against "
+             "the nominal k_th = 1 baseline of the same valve only when that baseline ran in the scenario.", ""]
+    for name in fault_names:
+        parts += [f"### {name}: `{NAMED_SCENARIOS[name]}`", "",
+                  E.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]), ""]
+    return "\n".join(parts) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -158,6 +174,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     study = args.study == "paper"
     if study:
         _check_out(parser, Path(args.docs), "--docs")
+    fault_names = [f.strip() for f in (args.faults or "").split(",") if f.strip()]
+    unknown = [f for f in fault_names if f not in NAMED_SCENARIOS]
+    if unknown:
+        parser.error(f"--faults: unknown scenario(s) {unknown}; known: {sorted(NAMED_SCENARIOS)}")
     specs, notes = resolve_policies(parser, args, conditions, valves, study)
     if not specs:
         parser.error("no policy to evaluate on the requested valves")
@@ -167,6 +187,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     traj_for = [E.trajectory_condition(conditions)]
     jobs = E.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
                        keep_randomization=args.keep_randomization, trajectories_for=traj_for)
+    for name in fault_names:
+        jobs += E.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                            keep_randomization=args.keep_randomization, experiment=f"faults:{name}",
+                            env_extra={"faults": name})
     extra = []
     if study:
         ref = E.Condition(*E.REFERENCE_CONDITION)
@@ -187,7 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     # 3. write (atomic, each file complete or absent)
     figures = E.write_plots(grid_rows, grid_traj, out) if args.plots else []
     E.atomic_write_text(out / "results.csv", E.csv_text(rows))
-    E.atomic_write_text(out / "summary.md", E.summary_markdown(grid_rows, notes, command=command, figures=figures))
+    summary = E.summary_markdown(grid_rows, notes, command=command, figures=figures)
+    if fault_names:
+        summary += faults_section(rows, fault_names)
+    E.atomic_write_text(out / "summary.md", summary)
     written = [out / "results.csv", out / "summary.md", *figures]
     if study:
         bench = extra_results[0] if extra_results else None
@@ -197,6 +224,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     total_s = time.perf_counter() - started
 
     print(E.averaged_table(grid_rows))
+    for name in fault_names:
+        print(f"\nfaults: {name}")
+        print(E.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]))
     for n in notes:
         print(f"note: {n}")
     print(f"\n{len(rows)} rows from {sum(j.episodes * len(j.conditions) for j in jobs)} episodes "
