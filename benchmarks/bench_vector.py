@@ -41,7 +41,8 @@ Sections
    after the repeats;
    then one extra, separate pass of the batched env with its compiled kernel
    (``orv_gym.envs.vector.step_batch``) wrapped in a timer: the time inside
-   the compiled physics per env-step, i.e. the floor no batching of the
+   the compiled kernel (action scaling, baseline controller, plant
+   integration, observation) per env-step, i.e. the floor no batching of the
    Python side can go below;
 3. SB3 training throughput (timesteps/s of ``model.learn`` only; env and
    model construction excluded) for SAC and PPO with
@@ -513,7 +514,8 @@ def verdicts(env: dict) -> tuple[list[str], dict, list[str]]:
             best_vs_sync = sync_us / kern
             notes.append(
                 f"{case}: each env step simulates 1 ms of stiff hydraulics. In the batched env at N={TARGET_N} the "
-                f"compiled physics alone takes {kern:.1f} us per env-step ({row['batched_kernel_fraction']:.0%} of "
+                f"compiled kernel alone (action scaling, baseline controller, plant integration, observation) takes "
+                f"{kern:.1f} us per env-step ({row['batched_kernel_fraction']:.0%} of "
                 f"its step time; the Python side {row['batched_other_us_per_env_step']:.1f} us); "
                 f"SyncVectorEnv over the single env costs {sync_us:.1f} us per env-step. Batching removes only "
                 f"Python overhead, so even with zero overhead the batched env would reach at most "
