@@ -71,7 +71,7 @@ class MuscleParams:
         _positive(self, "rest_length_m", "rest_radius_m", "bulk_modulus_pa")
         angle = self.rest_braid_angle_rad
         # a > b (a contraction window exists) needs tan^2(alpha0) < 2, i.e. alpha0 < 54.7 deg
-        if not (0.0 < angle < math.atan(math.sqrt(2.0))):
+        if not (_is_real(angle) and 0.0 < angle < math.atan(math.sqrt(2.0))):
             raise ParameterError(
                 "MuscleParams.rest_braid_angle_rad must be in (0, 0.9553) rad "
                 f"(below the 54.7 deg neutral angle), got {angle!r}"

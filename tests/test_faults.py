@@ -638,9 +638,6 @@ def test_bad_fault_specs_are_refused_at_make_time(env_id, faults, message):
         parse_faults(faults, 2)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="package bug: parse_faults does dict(sub_spec) and "
-                   "float(pair[i]) without a check, so a non-dict sub-spec or a None in a pair is a TypeError "
-                   "that does not name the value (orv_gym/envs/faults.py lines 42, 88, 105, 114, 121)")
 @pytest.mark.parametrize("faults", [{"payload": 1.2}, {"muscle": 1}, {"sensor_bias": 0.005}, {"valve": 0.5},
                                     {"payload": {"factor": (None, 1.2)}}])
 def test_non_dict_fault_sub_specs_are_a_value_error(faults):

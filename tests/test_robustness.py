@@ -134,9 +134,6 @@ def test_any_override_validates_or_names_the_field(name, value):
         assert params is None, f"{name}={value!r} was accepted"
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="package bug: orv_gym/params.py line 74 "
-                   "(MuscleParams.validate) compares rest_braid_angle_rad with < before checking it is a real "
-                   "number: None or a string gives TypeError \"'<' not supported\", not a ParameterError")
 @pytest.mark.parametrize("value", [None, "0.5", [0.5]])
 def test_braid_angle_of_the_wrong_type_is_a_parameter_error(value):
     with pytest.raises(ParameterError, match="rest_braid_angle_rad"):
@@ -313,11 +310,6 @@ def test_unknown_preset_names_the_value():
 # --------------------------------------------------------------------------- bad input: env kwargs
 
 
-def _bug(raises, reason):
-    return pytest.mark.xfail(strict=True, raises=raises, reason="package bug: " + reason)
-
-
-ENV_KWARG_BUG = "orv_gym/envs/base.py: {}"
 
 
 @pytest.mark.parametrize(
@@ -357,15 +349,11 @@ ENV_KWARG_BUG = "orv_gym/envs/base.py: {}"
         (dict(render_mode="bogus"), r"render_mode.*'bogus'"),
         (dict(faults="nope"), r"'nope'"),
         (dict(faults={"muscle": {"unit": 5}}), r"unit.*5"),
-        pytest.param(dict(residual_scale_v="2"), r"residual_scale_v.*'2'", marks=_bug(
-            TypeError, "base.py line 142 calls math.isfinite(residual_scale_v) without a type check: "
-            "TypeError 'must be real number, not str'")),
-        pytest.param(dict(dtheta_deg=(None, 30)), r"dtheta_deg.*None", marks=_bug(
-            TypeError, "base.py line 41 (_range) does float(v) on the pair unchecked: TypeError not naming dtheta_deg")),
-        pytest.param(dict(obs_noise=5), r"obs_noise.*5", marks=_bug(
-            AttributeError, "base.py line 151 calls (obs_noise or {}).items() on a non-dict: AttributeError")),
-        pytest.param(dict(randomize=[0.9, 1.1]), r"randomize.*0.9", marks=_bug(
-            AttributeError, "base.py line 160 calls (randomize or {}).items() on a non-dict: AttributeError")),
+        # regressions: these were TypeErrors / AttributeErrors that did not name the value
+        (dict(residual_scale_v="2"), r"residual_scale_v.*'2'"),
+        (dict(dtheta_deg=(None, 30)), r"dtheta_deg.*None"),
+        (dict(obs_noise=5), r"obs_noise.*5"),
+        (dict(randomize=[0.9, 1.1]), r"randomize.*0.9"),
     ],
 )
 @pytest.mark.parametrize("env_id", IDS)
@@ -417,12 +405,9 @@ def _shape_of(env_id):
         (lambda shape: np.full(shape, np.inf, np.float32), r"finite"),
         (lambda shape: np.full(shape, -np.inf), r"finite"),
         (lambda shape: [math.nan] * shape[0], r"finite"),
-        pytest.param(lambda shape: np.full(shape, "0.5"), r"dtype|action", marks=pytest.mark.xfail(
-            strict=True, reason="package bug: base.py line 386 np.asarray(action, dtype=np.float64) silently "
-            "parses a string array of numerals as an action")),
-        pytest.param(lambda shape: np.full(shape, 0.5 + 1j), r"dtype|action|complex", marks=pytest.mark.xfail(
-            strict=True, reason="package bug: base.py line 386 silently drops the imaginary part of a complex "
-            "action (ComplexWarning only)")),
+        # regressions: a string array of numerals or a complex action used to be converted silently
+        (lambda shape: np.full(shape, "0.5"), r"dtype|action"),
+        (lambda shape: np.full(shape, 0.5 + 1j), r"dtype|action|complex"),
     ],
 )
 @pytest.mark.parametrize("action_mode", ["direct", "residual"])

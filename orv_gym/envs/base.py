@@ -35,12 +35,15 @@ THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
 
 def _range(name: str, value: Any, positive: bool = True) -> tuple[float, float]:
     """A fixed value or a (low, high) range, validated, as (low, high)."""
-    if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
+    def number(v):
+        return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+
+    if number(value):
         lo = hi = float(value)
-    elif isinstance(value, (tuple, list)) and len(value) == 2:
+    elif isinstance(value, (tuple, list)) and len(value) == 2 and all(number(v) for v in value):
         lo, hi = (float(v) for v in value)
     else:
-        raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
+        raise ValueError(f"{name} must be a number or a (low, high) pair of numbers, got {value!r}")
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     if lo > hi:
@@ -139,7 +142,8 @@ class MuscleArmEnv(gym.Env):
         if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
             raise ValueError(f"kth must be in (0, 1], got {kth!r}")
         self.kth = float(kth)
-        if not (math.isfinite(residual_scale_v) and residual_scale_v > 0):
+        if not (isinstance(residual_scale_v, (int, float)) and not isinstance(residual_scale_v, bool)
+                and math.isfinite(residual_scale_v) and residual_scale_v > 0):
             raise ValueError(f"residual_scale_v must be > 0, got {residual_scale_v!r}")
         self.residual_scale_v = float(residual_scale_v)
         for name, value in (("reward_tracking", reward_tracking), ("reward_energy", reward_energy),
@@ -148,6 +152,10 @@ class MuscleArmEnv(gym.Env):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         self.reward_weights = RewardWeights(float(reward_tracking), float(reward_energy), float(reward_failure))
         self.obs_noise = {k: 0.0 for k in NOISE_KEYS}
+        if obs_noise is not None and not isinstance(obs_noise, dict):
+            raise ValueError(f"obs_noise must be a dict like {{'angle_rad': std}}, got {obs_noise!r}")
+        if randomize is not None and not isinstance(randomize, dict):
+            raise ValueError(f"randomize must be a dict like {{'tip_mass': (0.9, 1.1)}}, got {randomize!r}")
         for key, value in (obs_noise or {}).items():
             if key not in NOISE_KEYS:
                 raise ValueError(f"unknown obs_noise key {key!r}; known: {list(NOISE_KEYS)}")
@@ -383,7 +391,10 @@ class MuscleArmEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "biuf":
+            raise ValueError(f"action must be a real number array, got dtype {raw.dtype}: {action!r}")
+        a = raw.astype(np.float64, copy=False)
         if a.shape != self.action_space.shape:
             if a.size == self.action_space.shape[0] and a.ndim <= 1:
                 a = a.reshape(self.action_space.shape)

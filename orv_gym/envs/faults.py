@@ -22,6 +22,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 BURST_PORTS = 10.0  # a burst muscle vents through ten port openings
 NAMED_SCENARIOS: dict[str, dict[str, Any]] = {
     "none": {},
@@ -36,12 +38,15 @@ NAMED_SCENARIOS: dict[str, dict[str, Any]] = {
 
 
 def _value_or_range(name: str, value: Any, lo_ok: float = -math.inf) -> tuple[float, float]:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
+    def number(v):
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+    if number(value):
         lo = hi = float(value)
-    elif isinstance(value, (tuple, list)) and len(value) == 2:
+    elif isinstance(value, (tuple, list)) and len(value) == 2 and all(number(v) for v in value):
         lo, hi = float(value[0]), float(value[1])
     else:
-        raise ValueError(f"faults: {name} must be a number or a (low, high) pair, got {value!r}")
+        raise ValueError(f"faults: {name} must be a number or a (low, high) pair of numbers, got {value!r}")
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise ValueError(f"faults: {name} must be finite with low <= high, got {value!r}")
     if lo < lo_ok:
@@ -69,6 +74,13 @@ class FaultConfig:
         return any(v != 0.0 for v in (*self.angle_bias, *self.pressure_bias))
 
 
+def _sub(faults: dict[str, Any], key: str) -> dict[str, Any]:
+    value = faults[key]
+    if not isinstance(value, dict):
+        raise ValueError(f"faults: {key} must be a dict, got {value!r}")
+    return dict(value)
+
+
 def parse_faults(faults: dict[str, Any] | str | None, n_units: int) -> FaultConfig:
     """Validate the ``faults`` kwarg (a dict, or a name from NAMED_SCENARIOS)."""
     if faults is None:
@@ -85,7 +97,7 @@ def parse_faults(faults: dict[str, Any] | str | None, n_units: int) -> FaultConf
         raise ValueError(f"unknown fault(s) {sorted(unknown)}; known: {sorted(known)}")
     kw: dict[str, Any] = {}
     if "muscle" in faults:
-        m = dict(faults["muscle"])
+        m = _sub(faults, "muscle")
         bad = set(m) - {"unit", "kind", "size", "onset_s", "skip"}
         if bad:
             raise ValueError(f"unknown muscle-fault key(s) {sorted(bad)}")
@@ -98,27 +110,33 @@ def parse_faults(faults: dict[str, Any] | str | None, n_units: int) -> FaultConf
         size = m.get("size", 0.05)
         if not (isinstance(size, (int, float)) and math.isfinite(size) and size > 0):
             raise ValueError(f"faults: muscle leak size must be > 0 (fraction of a port opening), got {size!r}")
+        skip = m.get("skip", False)
+        if not isinstance(skip, (bool, np.bool_)):
+            raise ValueError(f"faults: muscle skip must be True or False, got {skip!r}")
         kw.update(muscle_unit=unit - 1, muscle_kind=kind, muscle_size=float(size),
                   muscle_onset=_value_or_range("muscle onset_s", m.get("onset_s", 0.0), 0.0),
-                  muscle_skip=bool(m.get("skip", False)))
+                  muscle_skip=bool(skip))
     if "sensor_bias" in faults:
-        b = dict(faults["sensor_bias"])
+        b = _sub(faults, "sensor_bias")
         bad = set(b) - {"angle_rad", "pressure_pa"}
         if bad:
             raise ValueError(f"unknown sensor_bias key(s) {sorted(bad)}")
         kw.update(angle_bias=_value_or_range("sensor_bias angle_rad", b.get("angle_rad", 0.0)),
                   pressure_bias=_value_or_range("sensor_bias pressure_pa", b.get("pressure_pa", 0.0)))
     if "supply_droop" in faults:
-        kw["supply_droop"] = _value_or_range("supply_droop", faults["supply_droop"], 1e-3)
+        droop = _value_or_range("supply_droop", faults["supply_droop"], 1e-3)
+        if droop[1] > 1.0:
+            raise ValueError(f"faults: supply_droop is a pre-charge factor <= 1, got {faults['supply_droop']!r}")
+        kw["supply_droop"] = droop
     if "payload" in faults:
-        pl = dict(faults["payload"])
+        pl = _sub(faults, "payload")
         bad = set(pl) - {"factor", "time_s"}
         if bad:
             raise ValueError(f"unknown payload key(s) {sorted(bad)}")
         kw.update(payload_factor=_value_or_range("payload factor", pl.get("factor", 1.0), 1e-3),
                   payload_time=_value_or_range("payload time_s", pl.get("time_s", 0.0), 0.0))
     if "valve" in faults:
-        v = dict(faults["valve"])
+        v = _sub(faults, "valve")
         bad = set(v) - {"flow_factor", "hysteresis_factor"}
         if bad:
             raise ValueError(f"unknown valve-fault key(s) {sorted(bad)}")

@@ -143,7 +143,10 @@ class MuscleArmVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._reset_done or len(self._stack) < len(_STACKED):
             raise RuntimeError("call reset() (of every sub-env) before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "biuf":
+            raise ValueError(f"actions must be a real number array, got dtype {raw.dtype}: {actions!r}")
+        a = raw.astype(np.float64, copy=False)
         expected = self.action_space.shape
         if a.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got shape {a.shape}")
