@@ -13,7 +13,7 @@ import math
 
 from numba import njit
 
-from ..controller import C_KTH, C_U_MAX, C_U_MIN, baseline_command, required_pressure
+from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
 from ..integrate.fast import advance
 from ..model import layout as L
 from ..model.system import muscle_pressures
@@ -67,6 +67,8 @@ def baseline_flags(t, supply_p, cp, p):
     What the feedforward would use; reported in every action mode.
     """
     n = int(p[L.P_N_UNITS])
+    if cp[C_SKIP_UNIT] >= 0.0 and t >= cp[C_SKIP_FROM]:
+        n -= 1  # the MVS baseline has taken a failed unit out of its order
     ps = max(supply_p, 1.0e3)
     p_req, _ = required_pressure(t, cp, p)
     k = 1
