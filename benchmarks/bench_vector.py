@@ -49,7 +49,9 @@ Sections
    ``VecMonitor(BatchedVecEnv(...))`` and with ``SubprocVecEnv`` (SB3's
    ``make_vec_env``, each env in a Monitor), env kwargs ``SB3_ENV_KWARGS``,
    net_arch ``NET_ARCH``, ``torch.set_num_threads(1)``; n_envs 2 for both
-   algorithms and 8 for PPO. A callback records the time spent collecting
+   algorithms and 8 for PPO. Before ``learn`` every vec env does one untimed
+   reset and step (each fresh SubprocVecEnv worker loads numba's cache on its
+   first call, a start-up cost, not throughput) and is re-seeded. A callback records the time spent collecting
    rollouts (env stepping, policy inference, buffer writes) apart from the
    rest (gradient updates). Repeated ``sb3_repeats`` times, interleaved;
    the median is used;
@@ -426,6 +428,11 @@ def rollout_timer():
 def sb3_run(algo: str, vec: str, n_envs: int, timesteps: int) -> dict:
     t0 = time.perf_counter()
     env = make_sb3_env(vec, n_envs)
+    # untimed warm-up: one reset and one step, so every SubprocVecEnv worker has loaded numba's cache
+    # (~0.2-0.3 s per fresh process) before learn(); then re-seed so learn()'s reset uses the seeds
+    env.reset()
+    env.step(np.zeros((n_envs,) + env.action_space.shape, dtype=env.action_space.dtype))
+    env.seed(SEED)
     model = make_sb3_model(algo, env)
     build_s = time.perf_counter() - t0
     timer = rollout_timer()
@@ -632,6 +639,11 @@ def main(argv=None) -> int:
         res["sb3"] = sb3_section(settings)
     res["load_average_end"] = load_average()
     res["wall_s"] = time.perf_counter() - started
+    # others may edit orv_gym while this runs: SubprocVecEnv workers import the code afresh
+    res["source_end"] = source_fingerprint()
+    if res["source_end"] != res["machine"]["source"]:
+        res["warnings"].append("orv_gym changed during the run (source fingerprint at start != at end): "
+                               "later sections, and the SubprocVecEnv workers, may have run other code")
     end = res["load_average_end"]
     if end and end[0] > 1.5:
         res["warnings"].append(f"load average {end} at end: other jobs (or the SubprocVecEnv workers of "
