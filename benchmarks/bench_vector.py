@@ -641,8 +641,8 @@ def main(argv=None) -> int:
     res["wall_s"] = time.perf_counter() - started
     # others may edit orv_gym while this runs: SubprocVecEnv workers import the code afresh
     res["source_end"] = source_fingerprint()
-    if res["source_end"] != res["machine"]["source"]:
-        res["warnings"].append("orv_gym changed during the run (source fingerprint at start != at end): "
+    if res["source_end"]["orv_gym_sha256"] != res["machine"]["source"]["orv_gym_sha256"]:
+        res["warnings"].append("orv_gym changed during the run (sha256 of orv_gym/*.py at start != at end): "
                                "later sections, and the SubprocVecEnv workers, may have run other code")
     end = res["load_average_end"]
     if end and end[0] > 1.5:

@@ -21,6 +21,7 @@ from . import kernel as K
 from .faults import BURST_PORTS, parse_faults
 
 ACTION_MODES = ("direct", "residual", "threshold")
+STATUS_TEXT = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}
 # randomization factors: name -> dotted parameter they multiply
 RANDOMIZABLE = {
     "tip_mass": "arm.tip_mass_kg",
@@ -419,8 +420,8 @@ class MuscleArmEnv(gym.Env):
         )
         return self._finish_step(status, obs)
 
-    def _finish_step(self, status: int, obs: np.ndarray):
-        """Bookkeeping after the compiled step (shared with the batched env)."""
+    def _finish_step(self, status: int, obs: np.ndarray, want_info: bool = True):
+        """Bookkeeping after the compiled step (shared with the batched env, which builds its info itself)."""
         self._k += int(self._sig[K.SIG_CONTROL_STEPS])
         self._steps += 1
         terminated = status != 0
@@ -435,8 +436,11 @@ class MuscleArmEnv(gym.Env):
             reward -= w.failure
         if not math.isfinite(reward):
             reward = -w.failure
-        info = self._info()
-        info["status"] = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}[status]
+        if want_info:
+            info = self._info()
+            info["status"] = STATUS_TEXT[status]
+        else:
+            info = None
         if terminated or truncated:
             self._needs_reset = True
         if self.render_mode == "human":

@@ -24,7 +24,7 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from . import kernel as K
-from .base import THRESHOLD_KTH_MIN, MuscleArmEnv
+from .base import STATUS_TEXT, THRESHOLD_KTH_MIN, MuscleArmEnv
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
@@ -154,17 +154,17 @@ class MuscleArmVectorEnv(VectorEnv):
             bad = sorted(set(np.nonzero(~np.isfinite(a))[0].tolist()))
             raise ValueError(f"actions must be finite (no NaN or inf); non-finite in sub-env(s) {bad}")
         a = np.ascontiguousarray(a)
-        infos: dict[str, Any] = {}
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
         active = np.ones(self.num_envs, dtype=bool)
         env0 = self.envs[0]
+        reset_infos: list[tuple[int, dict]] = []
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             for i in np.nonzero(self._autoreset)[0]:
                 obs, info = self._reset_one(int(i))
                 self._obs[i] = obs
-                infos = self._add_info(infos, info, int(i))
+                reset_infos.append((int(i), info))
                 active[i] = False
         elif self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._autoreset):
             raise RuntimeError(f"sub-env(s) {np.nonzero(self._autoreset)[0].tolist()} need a reset (autoreset disabled)")
@@ -186,24 +186,68 @@ class MuscleArmVectorEnv(VectorEnv):
             st["_action_v"], st["_sig"], st["_err"], env0.preview_s, self._obs, env0._obs_lo, env0._obs_hi,
             env0._supply_scale, self._status,
         )
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        finals: list[tuple[int, np.ndarray, dict]] = []
         for i, env in enumerate(self.envs):
             if not active[i]:
                 continue
+            self._elapsed[i] += 1
+            limit_hit = self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps
+            # the final info of a same-step reset is needed as a dict; every other info is built batched below
             obs_i, rewards[i], terminated[i], truncated[i], info = env._finish_step(
-                int(self._status[i]), self._obs[i]
+                int(self._status[i]), self._obs[i], want_info=same_step
             )
             self._obs[i] = obs_i
-            self._elapsed[i] += 1
-            if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
+            if limit_hit:
                 truncated[i] = truncated[i] or not terminated[i]
-            done = terminated[i] or truncated[i]
-            if done and self.autoreset_mode == AutoresetMode.SAME_STEP:
-                infos = self._add_info(infos, {"final_obs": obs_i.copy(), "final_info": info}, i)
-                obs_r, info = self._reset_one(i)
-                self._obs[i] = obs_r
+                env._needs_reset = True
+            if same_step and (terminated[i] or truncated[i]):
+                finals.append((i, obs_i.copy(), info))
+        infos = self._batched_info(active)
+        for i, obs_i, info in finals:
+            infos = self._add_info(infos, {"final_obs": obs_i, "final_info": info}, i)
+            obs_r, info_r = self._reset_one(i)
+            self._obs[i] = obs_r
+            infos = self._add_info(infos, info_r, i)
+        for i, info in reset_infos:
             infos = self._add_info(infos, info, i)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _batched_info(self, active: np.ndarray) -> dict[str, Any]:
+        """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks)."""
+        sig = self._stack["_sig"]
+        env0 = self.envs[0]
+        n, ns = env0.n_units, env0.n_spools
+        base = K.N_SIG
+        values = {
+            "time_s": np.array([env._k * env.control_dt for env in self.envs]),
+            "angle_rad": sig[:, K.SIG_ANGLE].copy(),
+            "rate_rad_s": sig[:, K.SIG_RATE].copy(),
+            "reference_rad": sig[:, K.SIG_REFERENCE].copy(),
+            "error_rad": sig[:, K.SIG_REFERENCE] - sig[:, K.SIG_ANGLE],
+            "supply_pressure_pa": sig[:, K.SIG_SUPPLY].copy(),
+            "muscle_pressures_pa": sig[:, base:base + n].copy(),
+            "spool_m": sig[:, base + n:base + n + ns].copy(),
+            "valve_command_v": sig[:, base + n + ns:base + n + 2 * ns].copy(),
+            "recruitment_state": sig[:, K.SIG_RECRUITMENT].astype(np.int64),
+            "priming": sig[:, K.SIG_PRIMING].astype(bool),
+            "kth": sig[:, K.SIG_KTH].copy(),
+            "step_iae_rad_s": sig[:, K.SIG_STEP_IAE].copy(),
+            "work_j": sig[:, K.SIG_WORK].copy(),
+            "energy_in_j": sig[:, K.SIG_E_IN].copy(),
+            "energy_supply_j": sig[:, K.SIG_E_SUPPLY].copy(),
+            "control_steps": sig[:, K.SIG_CONTROL_STEPS].astype(np.int64),
+            "status": np.array([STATUS_TEXT[int(s)] for s in self._status], dtype=object),
+        }
+        infos: dict[str, Any] = {}
+        for key, value in values.items():
+            if not active.all():
+                value = value.copy()
+                value[~active] = 0 if value.dtype != object else None
+            infos[key] = value
+            infos[f"_{key}"] = active.copy()
+        return infos
 
     def render(self):
         return tuple(env.render() for env in self.envs)
