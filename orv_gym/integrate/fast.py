@@ -40,7 +40,7 @@ STATUS_NONFINITE = 2
 
 @njit(cache=True)
 def lu_factor(a, piv):
-    """In-place LU with partial pivoting of a small dense matrix."""
+    """In-place LU with partial pivoting of a small dense matrix (solved by :func:`_solve_w`)."""
     n = a.shape[0]
     for k in range(n):
         best = k
@@ -66,27 +66,6 @@ def lu_factor(a, piv):
                     a[r, c] -= f * a[k, c]
             else:
                 a[r, k] = 0.0
-
-
-@njit(cache=True)
-def lu_solve(a, piv, x):
-    """Solve in place with the factors of :func:`lu_factor`."""
-    n = a.shape[0]
-    for k in range(n):
-        if piv[k] != k:
-            tmp = x[k]
-            x[k] = x[piv[k]]
-            x[piv[k]] = tmp
-    for r in range(1, n):
-        acc = x[r]
-        for c in range(r):
-            acc -= a[r, c] * x[c]
-        x[r] = acc
-    for r in range(n - 1, -1, -1):
-        acc = x[r]
-        for c in range(r + 1, n):
-            acc -= a[r, c] * x[c]
-        x[r] = acc / a[r, r]
 
 
 @njit(cache=True)
