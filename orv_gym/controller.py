@@ -52,15 +52,25 @@ C_U_MIN = 12
 C_U_MAX = 13
 C_SKIP_UNIT = 14  # MVS only: 0-based unit taken out of the order (-1: none)
 C_SKIP_FROM = 15  # s: from when (the controller is told of the failure then)
-N_CTRL = 16
+C_LAW = 16  # LAW_STUDY or LAW_CORRECTED
+C_GAIN_REF_DROP = 17  # Pa: the pressure drop the study's PI gains are referred to
+C_FLOOR = 18  # Pa: the recruited unit's pressure floor (corrected law)
+C_FLOOR_GAIN = 19  # opening (fraction of stroke) per Pa below the floor
+N_CTRL = 20
+
+LAW_STUDY = 0
+LAW_CORRECTED = 1
+LAWS = {"study": LAW_STUDY, "corrected": LAW_CORRECTED}
 
 # controller state vector
 CS_INTEGRAL = 0
 CS_PRIMED_TAUT = 1
 CS_STATE = 2  # last recruitment state k (1-based)
 CS_PRIMING = 3  # last priming flag
-CS_TARGET = 4  # last spool targets (one per spool) ...
-N_CTRL_STATE_BASE = 4
+CS_RECRUITED_TAUT = 4  # the controlled unit (state >= 2) has read taut since its recruitment
+CS_LAST_ANGLE = 5  # the angle read at the previous control instant (NaN before the first)
+CS_TARGET = 6  # last spool targets (one per spool) ...
+N_CTRL_STATE_BASE = 6
 
 _DP_FLOOR = 1.0e3  # Pa, keeps the orifice inversion finite near saturation
 
@@ -81,10 +91,14 @@ def required_pressure(t, cp, p):
 
 
 @njit(cache=True)
-def required_opening(t, k, zero_share, supply_p, cp, p):
+def required_opening(t, k, zero_share, supply_p, cp, p, cross_p=-1.0):
     """Spool opening x_v,req of the controlled unit (m), spec 6.3.
 
     ``zero_share``: the unit's pressure share is 0 (a priming unit).
+    ``cross_p`` >= 0: the measured pressure of the ORV port below, fully open
+    to the same supply gallery (corrected law): with the ``min`` cross-flow
+    rule that muscle feeds the controlled one through the same opening
+    (spec 3.4), so the opening is inverted through both paths.
     """
     p_req, q_req = required_pressure(t, cp, p)
     if zero_share:
@@ -95,7 +109,10 @@ def required_opening(t, k, zero_share, supply_p, cp, p):
         drop = supply_p - share
     else:
         drop = share
-    x_v = q_req / (p[L.P_CV] * math.sqrt(max(drop, _DP_FLOOR)))
+    gain = math.sqrt(max(drop, _DP_FLOOR))
+    if q_req >= 0.0 and cross_p >= 0.0 and int(p[L.P_XF_RULE]) == L.RULE_MIN:
+        gain += math.sqrt(max(cross_p - share, 0.0))
+    x_v = q_req / (p[L.P_CV] * gain)
     width = p[L.P_XMAX]
     return min(max(x_v, -width), width)
 
@@ -163,6 +180,35 @@ def _unit_of(logical, skip):
 
 
 @njit(cache=True)
+def _share(t, k, ps, cp, p):
+    """The controlled unit's nominal pressure share P_req - (k-1) P_s, within [0, P_s]."""
+    p_req, _ = required_pressure(t, cp, p)
+    return min(max(p_req - (k - 1) * ps, 0.0), ps)
+
+
+@njit(cache=True)
+def _referred_gain(supply_side, ps, share, pk, p_below, cp, p):
+    """Factor (<= 1) that refers the study's PI gains to the controlled valve's flow gain (corrected law).
+
+    The study's gains (V/rad) act in state 1, where the controlled port sees a
+    drop of about ``C_GAIN_REF_DROP`` near saturation. A recruited unit's port
+    sees ``P_s - P_k`` towards supply (plus, in the ORV, the cross-flow path
+    from the fully open port below) or ``P_k`` towards the reservoir, so the
+    same volts would pass several times the flow. Of the nominal share and
+    the measured pressure, the one giving the larger flow gain is used: the
+    gain is never raised by a transient.
+    """
+    if supply_side:
+        low = min(share, pk)
+        g = math.sqrt(max(ps - low, _DP_FLOOR))
+        if p_below >= 0.0 and int(p[L.P_XF_RULE]) == L.RULE_MIN:
+            g += math.sqrt(max(p_below - low, 0.0))
+    else:
+        g = math.sqrt(max(max(share, pk), _DP_FLOOR))
+    return min(1.0, math.sqrt(cp[C_GAIN_REF_DROP]) / g)
+
+
+@njit(cache=True)
 def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     """Valve commands (V) into ``u``; updates controller state ``cs``.
 
@@ -170,10 +216,12 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     """
     n = int(p[L.P_N_UNITS])
     orv = int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV
+    corrected = int(cp[C_LAW]) == LAW_CORRECTED
     dt = cp[C_DT]
     width = p[L.P_XMAX]
     ps = max(supply_p, _DP_FLOOR)
     tol = p[L.P_HYST_TRAVEL]
+    volts_per_m = 100.0 / (p[L.P_KV] * width)
 
     # MVS skipping a failed unit: logical unit l drives physical unit unit_of(l)
     skip = -1
@@ -187,37 +235,65 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
         k += 1
     kth = cp[C_KTH]
     priming = k < n_order and kth < 1.0 and p_req >= (k - 1 + kth) * ps
+    if k != int(cs[CS_STATE]):
+        cs[CS_RECRUITED_TAUT] = 0.0
     if k != int(cs[CS_STATE]) or (1.0 if priming else 0.0) != cs[CS_PRIMING]:
         cs[CS_PRIMED_TAUT] = 0.0
     cs[CS_STATE] = k
     cs[CS_PRIMING] = 1.0 if priming else 0.0
     if priming and muscle_p[_unit_of(k, skip)] >= cp[C_DETECT]:
         cs[CS_PRIMED_TAUT] = 1.0
+    # corrected law: the recruited (controlled) unit has turned taut since its recruitment
+    controlled_unit = _unit_of(k - 1, skip)
+    if k >= 2 and muscle_p[controlled_unit] >= cp[C_DETECT]:
+        cs[CS_RECRUITED_TAUT] = 1.0
+    recruited_taut = corrected and k >= 2 and cs[CS_RECRUITED_TAUT] > 0.5
+    # ORV, corrected law, once the recruited unit is taut: the pressure of the
+    # fully open port below, which feeds it through the same opening. Before
+    # that (the dwell) the study's law is kept, so the dwell is the study's.
+    p_below = -1.0
+    if recruited_taut and orv and not priming:
+        p_below = muscle_p[k - 2]
+
+    last_angle = cs[CS_LAST_ANGLE]
+    angle_rate = 0.0 if math.isnan(last_angle) else (angle - last_angle) / dt
+    cs[CS_LAST_ANGLE] = angle
 
     ref, _, _ = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
     error = ref - angle
     integral_next = cs[CS_INTEGRAL] + error * dt
     feedback = cp[C_KP] * error + cp[C_KI] * integral_next
+    floor_binds = False
 
     if orv:
         # ORV: one spool; priming unit k+1 needs the spool past port k
         port = k if priming else k - 1  # 0-based port under control
         base = 2.0 * port * width
-        xm = required_opening(t - dt, k, priming, ps, cp, p)
-        x0 = required_opening(t, k, priming, ps, cp, p)
-        xp = required_opening(t + dt, k, priming, ps, cp, p)
+        xm = required_opening(t - dt, k, priming, ps, cp, p, p_below)
+        x0 = required_opening(t, k, priming, ps, cp, p, p_below)
+        xp = required_opening(t + dt, k, priming, ps, cp, p, p_below)
         offset = _priming_offset(muscle_p[k], cs[CS_PRIMED_TAUT], cp, p) if priming else 0.0
         s0 = base + x0 + offset
         s1 = (xp - xm) / (2.0 * dt)
         s2 = (xp - 2.0 * x0 + xm) / (dt * dt)
-        u_ff = spool_voltage(s0, s1, s2, _direction(cs, 0, s0, tol), p)
+        direction = _direction(cs, 0, s0, tol)
+        u_ff = spool_voltage(s0, s1, s2, direction, p)
+        if recruited_taut and not priming:
+            share = _share(t, k, ps, cp, p)
+            feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[k - 1], p_below, cp, p)
         u_raw = u_ff + feedback
+        if recruited_taut and not priming:
+            pk = muscle_p[k - 1]
+            u_floor = _floor_voltage(angle_rate, ps, pk, p_below, base, s1, s2, direction, angle, cp, p)
+            if u_raw < u_floor and pk < cp[C_FLOOR]:
+                u_raw = u_floor
+                floor_binds = True
         lo, hi = cp[C_U_MIN], cp[C_U_MAX]
         u[0] = min(max(u_raw, lo), hi)
         controlled_raw = u_raw
     else:
         lo, hi = -10.0, 10.0
-        controlled = _unit_of(k - 1, skip)
+        controlled = controlled_unit
         primed = _unit_of(k, skip) if priming else -1
         for logical in range(n_order):
             j = _unit_of(logical, skip)
@@ -231,8 +307,19 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
         x0 = required_opening(t, k, False, ps, cp, p)
         xp = required_opening(t + dt, k, False, ps, cp, p)
         direction = _direction(cs, controlled, x0, tol)
-        u_raw = spool_voltage(x0, (xp - xm) / (2.0 * dt), (xp - 2.0 * x0 + xm) / (dt * dt), direction, p)
+        s1 = (xp - xm) / (2.0 * dt)
+        s2 = (xp - 2.0 * x0 + xm) / (dt * dt)
+        u_raw = spool_voltage(x0, s1, s2, direction, p)
+        if recruited_taut:
+            share = _share(t, k, ps, cp, p)
+            feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[controlled], -1.0, cp, p)
         u_raw += feedback
+        if recruited_taut:
+            pk = muscle_p[controlled]
+            u_floor = _floor_voltage(angle_rate, ps, pk, -1.0, 0.0, s1, s2, direction, angle, cp, p)
+            if u_raw < u_floor and pk < cp[C_FLOOR]:
+                u_raw = u_floor
+                floor_binds = True
         u[controlled] = min(max(u_raw, lo), hi)
         controlled_raw = u_raw
         if priming:
@@ -248,9 +335,31 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
 
     # conditional integration: no integration while saturated in the error's direction
     windup = (controlled_raw > hi and error > 0.0) or (controlled_raw < lo and error < 0.0)
+    windup = windup or (floor_binds and error < 0.0)
     if not (cp[C_ANTI_WINDUP] > 0.5 and windup):
         cs[CS_INTEGRAL] = integral_next
     return k, 1 if priming else 0
+
+
+@njit(cache=True)
+def _floor_voltage(angle_rate, ps, pk, p_below, base, s1, s2, direction, angle, cp, p):
+    """Lowest command that keeps a recruited, taut unit from going slack (corrected law).
+
+    The opening whose flow follows the bundle at the *measured* arm rate
+    (finite difference of the angle sensor) at the unit's current pressure,
+    plus ``C_FLOOR_GAIN`` per Pa below ``C_FLOOR``. Without it, a unit whose
+    share is small vents to zero whenever the arm runs ahead, goes slack, and
+    must de-slack again (the study law's chatter after recruitment).
+    """
+    width = p[L.P_XMAX]
+    x_b = p[L.P_XB0] + p[L.P_LEVER] * angle
+    area = active_area(x_b, p[L.P_L0], p[L.P_R0], p[L.P_A], p[L.P_B])
+    q_follow = area * p[L.P_LEVER] * max(angle_rate, 0.0)
+    gain = math.sqrt(max(ps - pk, _DP_FLOOR))
+    if p_below >= 0.0 and int(p[L.P_XF_RULE]) == L.RULE_MIN:
+        gain += math.sqrt(max(p_below - pk, 0.0))
+    x_min = q_follow / (p[L.P_CV] * gain) + cp[C_FLOOR_GAIN] * (cp[C_FLOOR] - pk) * width
+    return spool_voltage(base + min(x_min, width), s1, s2, direction, p)
 
 
 def pack_controller(
@@ -280,6 +389,10 @@ def pack_controller(
     cp[C_U_MAX] = hi
     cp[C_SKIP_UNIT] = -1.0
     cp[C_SKIP_FROM] = np.inf
+    cp[C_LAW] = LAWS[controller.law]
+    cp[C_GAIN_REF_DROP] = controller.gain_reference_drop_pa
+    cp[C_FLOOR] = controller.pressure_floor_pa
+    cp[C_FLOOR_GAIN] = controller.floor_gain_per_pa
     return cp
 
 
@@ -313,6 +426,7 @@ class BaselineController:
         """Forget the integrator and the recruitment memory (a new episode)."""
         self._cs[:] = 0.0
         self._cs[CS_STATE] = 1.0
+        self._cs[CS_LAST_ANGLE] = np.nan
         # spool targets start where initial_state puts the spools, at rest:
         # the controlled spool with no hysteresis history (direction 0 acts as
         # rising, matching the Dahl state h = 0), MVS upper valves vented

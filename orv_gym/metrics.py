@@ -71,3 +71,72 @@ def tracking_metrics(time, reference, angle, recruitment, work_j, energy_in_j, t
         "work_j": float(work_j),
         "energy_in_j": float(energy_in_j),
     }
+
+
+# --------------------------------------------------------------------------
+# Recruitment fidelity: what happens to the recruited muscle and the arm after recruitment
+
+TAUT_PRESSURE_PA = 1.0e3  # a muscle reading above this is taut (a slack muscle reads 0)
+
+
+def _first_recruitment(time, recruitment, t_end: float) -> int | None:
+    events = [i for i in recruitment_events(time, recruitment) if time[i] <= t_end + 1e-12]
+    return events[0] if events else None
+
+
+def reslack_count(time, recruitment, pressures, t_end: float) -> int | None:
+    """How often the first recruited muscle goes slack again after it first turned taut, up to ``t_end``.
+
+    The recruited muscle is unit ``k`` of recruitment state ``k`` (units in
+    order). Counted: taut-to-slack transitions of its pressure reading
+    (``TAUT_PRESSURE_PA``) while the reference rises. None if nothing was recruited.
+    """
+    i = _first_recruitment(time, recruitment, t_end)
+    if i is None:
+        return None
+    unit = int(recruitment[i]) - 1
+    if unit >= pressures.shape[1]:
+        return None
+    mask = (time >= time[i] - 1e-12) & (time <= t_end + 1e-12)
+    taut = pressures[mask, unit] > TAUT_PRESSURE_PA
+    first = np.nonzero(taut)[0]
+    if first.size == 0:
+        return 0
+    after = taut[first[0]:]
+    return int(np.count_nonzero(after[:-1] & ~after[1:]))
+
+
+def late_error_deg(time, reference, angle, recruitment, t_end: float) -> float | None:
+    """Largest |theta_ref - theta| (deg) from ``DIP_WINDOW_S`` after the first recruitment to ``t_end``.
+
+    The error the recruitment leaves behind once its dip window is over; None
+    if nothing was recruited or the window is empty.
+    """
+    i = _first_recruitment(time, recruitment, t_end)
+    if i is None:
+        return None
+    mask = (time >= time[i] + DIP_WINDOW_S - 1e-12) & (time <= t_end + 1e-12)
+    if not mask.any():
+        return None
+    return math.degrees(float(np.max(np.abs(reference[mask] - angle[mask]))))
+
+
+def recruitment_dwell_s(time, recruitment, pressures, t_end: float = math.inf) -> float | None:
+    """Time from the first recruitment until the recruited muscle is taut; 0 if it already was."""
+    i = _first_recruitment(time, recruitment, t_end)
+    if i is None:
+        return None
+    unit = int(recruitment[i]) - 1
+    if unit >= pressures.shape[1]:
+        return None
+    taut = np.nonzero(pressures[i:, unit] > TAUT_PRESSURE_PA)[0]
+    return None if taut.size == 0 else float(time[i + taut[0]] - time[i])
+
+
+def recruitment_metrics(time, reference, angle, recruitment, pressures, t_end: float) -> dict:
+    """Re-slack count, late error and dwell of one roll-out (None where nothing was recruited)."""
+    return {
+        "reslack_count": reslack_count(time, recruitment, pressures, t_end),
+        "late_error_deg": late_error_deg(time, reference, angle, recruitment, t_end),
+        "dwell_s": recruitment_dwell_s(time, recruitment, pressures),
+    }

@@ -101,8 +101,9 @@ class ValveParams:
     """Spool valves (ORV and MVS share sizing and spool dynamics), spec section 3."""
 
     nominal_flow_m3_s: float = 63.0 * LPM
-    # 3.5 MPa per metering land (the G761 rating), not the table's 350 kPa: chosen by the calibration
-    nominal_pressure_drop_pa: float = 3.5e6
+    # Calibrated to the ORV's 2 deg recruitment dip (docs/model.md, section 11): with Q_N = 63 l/min
+    # this flow coefficient is that of 18.6 l/min at 3.5 MPa; preset "g761" keeps the G761 reading.
+    nominal_pressure_drop_pa: float = 40e6
     rated_stroke_m: float = 10.82e-3  # = port width = land width (critically lapped)
     gain_pct_stroke_per_volt: float = 10.0  # K_v
     natural_frequency_rad_s: float = 2.0 * math.pi * 1800.0
@@ -295,6 +296,9 @@ class PowerUnitParams:
         return max(speed, 0.0), current
 
 
+CONTROLLER_LAWS = ("corrected", "study")
+
+
 @dataclass(frozen=True)
 class ControllerParams:
     """The study's feedforward + PI baseline with orderly recruitment (spec section 6)."""
@@ -310,8 +314,19 @@ class ControllerParams:
     priming_hold_pa: float = 5e3
     priming_gain_per_pa: float = 2.0e-6  # opening (fraction of stroke) per Pa of hold error
     anti_windup: bool = True
+    # "corrected" (default) or "study" (the study's printed law, unchanged);
+    # the corrected law's additions act only in recruitment states >= 2, once
+    # the recruited unit has turned taut (docs/model.md, section 7).
+    law: str = "corrected"
+    gain_reference_drop_pa: float = 200e3  # drop the study's PI gains are referred to
+    pressure_floor_pa: float = 50e3  # a recruited, taut unit is not vented below this
+    floor_gain_per_pa: float = 1e-7  # opening (fraction of stroke) per Pa below the floor
 
     def validate(self) -> None:
+        if self.law not in CONTROLLER_LAWS:
+            raise ParameterError(f"ControllerParams.law must be one of {CONTROLLER_LAWS}, got {self.law!r}")
+        _positive(self, "gain_reference_drop_pa")
+        _non_negative(self, "pressure_floor_pa", "floor_gain_per_pa")
         _non_negative(self, "kp_v_per_rad", "ki_v_per_rad_s", "priming_gain_per_pa")
         _positive(self, "priming_fill_fraction", "priming_detect_pa")
         _non_negative(self, "priming_hold_pa")
@@ -434,6 +449,11 @@ def _preset_rigid() -> SystemParams:
     return SystemParams(arm=ArmParams(inertia_model="rigid"))
 
 
+def _preset_g761() -> SystemParams:
+    """The previous default: dp_N = 3.5 MPa, the G761 rating per metering land."""
+    return SystemParams(valve=ValveParams(nominal_pressure_drop_pa=3.5e6))
+
+
 def _preset_study_literal() -> SystemParams:
     """The study's printed values where ours differ: dp_N = 350 kPa, max cross-flow, gauge gas law."""
     return SystemParams(
@@ -477,6 +497,7 @@ def _preset_bench() -> SystemParams:
 PRESETS = {
     "default": _preset_default,
     "rigid": _preset_rigid,
+    "g761": _preset_g761,
     "study_literal": _preset_study_literal,
     "bench": _preset_bench,
 }

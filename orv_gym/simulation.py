@@ -180,6 +180,9 @@ def simulate_arm(
         traj.quad[i_end, L.QD_WORK], traj.quad[i_end, L.QD_E_IN], t_end,
     )
     metrics["energy_supply_j"] = float(traj.quad[i_end, L.QD_E_SUPPLY])
+    metrics.update(M.recruitment_metrics(
+        traj.time, traj.reference, traj.angle, traj.recruitment, traj.muscle_pressures, t_end,
+    ))
     return RunResult(
         trajectory=traj, metrics=metrics, valve=plant.valve_type, solver=solver,
         status=STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),

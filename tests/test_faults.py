@@ -294,7 +294,7 @@ def test_a_leak_changes_nothing_before_its_onset(env_id):
     times = np.array([s[4]["time_s"] for s in steps])
     leak = np.array(leak_plants)
     assert np.all(leak[times - DT < 0.2 - 1e-9] == 0.0)
-    assert np.all(leak[times - DT >= 0.2 - 1e-9] == coeff)
+    assert np.allclose(leak[times - DT >= 0.2 - 1e-9], coeff, rtol=1e-12, atol=0.0)  # same product, other order
     # after the onset, at the heavy condition where unit 2 is recruited, the trajectory changes
     angle = np.array([s[4]["angle_rad"] for s in steps])
     n_angle = np.array([s[4]["angle_rad"] for s in n_steps])
