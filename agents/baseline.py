@@ -37,15 +37,18 @@ class BaselinePolicy:
     assumes no model error beyond what the env randomizes.
     """
 
-    def __init__(self, nominal: SystemParams, agent_dt: float, n_preview: int, kth: float = 1.0) -> None:
+    def __init__(
+        self, nominal: SystemParams, agent_dt: float, n_preview: int, kth: float = 1.0, controller: str = "corrected"
+    ) -> None:
         self.nominal = nominal
         self.agent_dt = float(agent_dt)
         self.n_preview = int(n_preview)
         self.kth = float(kth)
+        self.controller = controller
         self.n_units = nominal.n_units
         self.n_spools = nominal.n_spools
         self.u_lo, self.u_hi = L.input_limits(nominal)
-        self._template = BaselineController(nominal, ControllerParams(kth=kth), agent_dt, -0.3, 0.3, 0.5)
+        self._template = BaselineController(nominal, ControllerParams(kth=kth, law=controller), agent_dt, -0.3, 0.3, 0.5)
         self._cp = self._template._cp.copy()
         self._cp[C_DT] = self.agent_dt
         self.state_size = self._template._cs.shape[0]
@@ -68,7 +71,7 @@ class BaselinePolicy:
             raise ValueError(
                 f"BaselinePolicy acts through action_mode='direct', the env has {getattr(base, 'action_mode', None)!r}"
             )
-        return cls(base.nominal, base.agent_dt, len(base.preview_s), base.kth)
+        return cls(base.nominal, base.agent_dt, len(base.preview_s), base.kth, base.controller)
 
     def initial_state(self, n_envs: int) -> np.ndarray:
         state = np.zeros((n_envs, self.state_size))

@@ -8,7 +8,8 @@ The reference case is ``ArmTask()`` (20 deg half-cosine rise in 0.5 s ending at
 ``preset("default", valve_type=...)``:
 
 * ``arm.inertia_model``           in {"tip_gravity_only", "rigid"}
-* ``valve.nominal_pressure_drop_pa`` in {350e3, 3.5e6}
+* ``valve.nominal_pressure_drop_pa`` in {350e3, 3.5e6, 10e6, 20e6, 40e6} (the study's
+  table, the G761 rating, and smaller flow coefficients up to the calibrated one)
 * ``valve.crossflow_rule``        in {"max", "min", "none"} (ORV only: the MVS
   has no cross-flow, so it runs once per dp_N with the preset's rule)
 * ``arm.bundle_offset_m``         in {0.0135, 0.014, 0.0145}
@@ -27,6 +28,11 @@ is called for every grid task (it raises ParameterError otherwise).
 
 The row that equals the current ``preset("default")`` is marked with ``*``
 (its values are read from the preset, not assumed).
+
+Fit: with the default's inertia, rule and x_b0, the dp_N at which the ORV
+dips 2.00 deg (bisection on log dp_N), and what the MVS does there. The dip
+is the same under both controller laws (the corrected law changes nothing
+before the recruited muscle is taut); the rows use the default (corrected) law.
 """
 
 from __future__ import annotations
@@ -57,14 +63,15 @@ RESULTS = REPO / "benchmarks" / "results"
 
 STUDY_FACTS = (
     "recruitment of muscle 2 begins at about -13 deg",
-    "dip about 2 deg",
+    "the ORV dips about 2 deg at recruitment (the study's reference-case run is the ORV's)",
     "a dip, not an overshoot",
+    "the MVS's dwell is longer than the ORV's",
 )
 STUDY_RECRUIT_DEG = -13.0
 STUDY_DIP_DEG = 2.0
 
 INERTIA_MODELS = ("tip_gravity_only", "rigid")
-PRESSURE_DROPS_PA = (350e3, 3.5e6)
+PRESSURE_DROPS_PA = (350e3, 3.5e6, 10e6, 20e6, 40e6)
 CROSSFLOW_RULES = ("max", "min", "none")
 BUNDLE_OFFSETS_M = (0.0135, 0.014, 0.0145)
 EXTREME_TASKS = (ArmTask(rise_deg=45.0, tip_mass_kg=2.2), ArmTask(rise_deg=45.0, tip_mass_kg=1.0))
@@ -150,6 +157,9 @@ def run_row(row: dict) -> dict:
             max_abs_error_deg=m["max_abs_error_deg"],
             final_error_deg=m["final_error_deg"],
             efficiency=m["efficiency"],
+            dwell_s=m["dwell_s"],
+            late_error_deg=m["late_error_deg"],
+            reslack_count=m["reslack_count"],
         )
     except (ParameterError, RuntimeError, ValueError) as exc:
         out.update(status=f"error: {exc}")
@@ -220,11 +230,11 @@ def shape(row: dict) -> str:
 
 
 def close_to_study(row: dict) -> bool:
-    """Crude agreement flag: recruit within 1 deg of -13, dip in [1, 3] deg, and a dip."""
+    """Crude agreement flag (ORV rows): recruit within 1 deg of -13, dip in [1.5, 2.5] deg, and a dip."""
     rec, dip = row.get("recruit_deg"), row.get("dip_deg")
     return (
-        isinstance(rec, float) and abs(rec - STUDY_RECRUIT_DEG) <= 1.0
-        and dip is not None and 1.0 <= dip <= 3.0 and shape(row) == "dip"
+        row["valve"] == "orv" and isinstance(rec, float) and abs(rec - STUDY_RECRUIT_DEG) <= 1.0
+        and dip is not None and 1.5 <= dip <= 2.5 and shape(row) == "dip"
         and row.get("dip_window_s") is not None and row["dip_window_s"] >= DIP_WINDOW_S - 1e-9
     )
 
@@ -261,13 +271,15 @@ def markdown(rows: list[dict], windows: list[dict], dflt: dict, meta: dict) -> s
         "in the same window; over rise = largest angle - reference (deg) anywhere in the rise; "
         "recruitment = every change of the recruitment state as state@time (s); a dip/over window "
         "shorter than 0.15 s (recruitment near the end of the rise) is flagged `(w=...)`; IAE in rad s over the 0.5 s rise; eff = W_bundle / E_in; "
-        "45/2.2, 45/1.0 = status of those grid tasks; study? = recruit within 1 deg of -13, "
-        "dip in [1, 3] deg over a full 0.15 s window, and a dip.",
+        "dwell = recruitment to the recruited muscle taut (s); late = largest |error| (deg) from 0.15 s "
+        "after recruitment to the end; re-slack = times the recruited muscle went slack again; "
+        "45/2.2, 45/1.0 = status of those grid tasks; study? = ORV rows: recruit within 1 deg of -13, "
+        "dip in [1.5, 2.5] deg over a full 0.15 s window, and a dip.",
         "",
         "| | valve | inertia | dp_N (kPa) | rule | x_b0 (mm) | status | recruit (deg) | dip (deg) | "
-        "over (deg) | shape | over rise (deg) | recruitment | IAE (rad s) | max abs err (deg) | eff | "
-        "45/2.2 | 45/1.0 | study? |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "over (deg) | shape | over rise (deg) | recruitment | dwell (s) | late (deg) | re-slack | "
+        "IAE (rad s) | max abs err (deg) | eff | 45/2.2 | 45/1.0 | study? |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ext = r.get("extreme_status", {})
@@ -288,6 +300,9 @@ def markdown(rows: list[dict], windows: list[dict], dflt: dict, meta: dict) -> s
                 shape(r),
                 fmt(r.get("overshoot_rise_deg"), ".2f"),
                 str(r.get("recruitment_sequence")),
+                fmt(r.get("dwell_s"), ".3f"),
+                fmt(r.get("late_error_deg"), ".2f"),
+                str(r.get("reslack_count")),
                 fmt(r.get("iae_rad_s"), ".5f"),
                 fmt(r.get("max_abs_error_deg"), ".2f"),
                 fmt(r.get("efficiency"), ".3f"),
@@ -353,6 +368,28 @@ def git_meta() -> dict:
         return {"git_head": None, "dirty_files": None}
 
 
+def fit_orv_dip(dflt: dict, target_deg: float = STUDY_DIP_DEG, lo_pa: float = 3.5e6, hi_pa: float = 80e6) -> dict:
+    """dp_N (default inertia, rule, x_b0) at which the ORV's reference-case dip is ``target_deg``."""
+    def row(valve, dp):
+        return run_row({"valve": valve, "inertia": dflt["inertia"], "dp_pa": dp,
+                        "rule": dflt["rule"] if valve == "orv" else None, "xb0_m": dflt["xb0_m"]})
+
+    f_lo, f_hi = row("orv", lo_pa)["dip_deg"] - target_deg, row("orv", hi_pa)["dip_deg"] - target_deg
+    if not (f_lo < 0.0 < f_hi):
+        return {"found": False, "dip_at_bounds_deg": [f_lo + target_deg, f_hi + target_deg]}
+    for _ in range(30):
+        mid = math.sqrt(lo_pa * hi_pa)
+        f_mid = row("orv", mid)["dip_deg"] - target_deg
+        if f_mid < 0.0:
+            lo_pa = mid
+        else:
+            hi_pa = mid
+        if hi_pa / lo_pa < 1.001:
+            break
+    dp = math.sqrt(lo_pa * hi_pa)
+    return {"found": True, "dp_pa": dp, "orv": row("orv", dp), "mvs": row("mvs", dp)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--procs", type=int, default=2, help="worker processes (default 2)")
@@ -385,9 +422,22 @@ def main(argv=None) -> int:
         w["extreme_45_2.2"] = summarize_statuses([r["extreme_status"]["45deg_2.2kg"] for r in mine])
         w["extreme_45_1.0"] = summarize_statuses([r["extreme_status"]["45deg_1kg"] for r in mine])
     n_default = sum(r["is_default"] for r in results)
+    fit = fit_orv_dip(dflt)
 
     meta = {**git_meta(), "wall_s": wall, "procs": args.procs}
     text = markdown(results, windows, dflt, meta)
+    if fit["found"]:
+        o, v = fit["orv"], fit["mvs"]
+        text += (
+            f"\n## Fit: the ORV's 2 deg dip\n\nWith the default inertia, rule and x_b0, the ORV dips "
+            f"{STUDY_DIP_DEG:.2f} deg at dp_N = {fit['dp_pa'] / 1e6:.2f} MPa (recruit {o['recruit_deg']:.2f} deg, "
+            f"dwell {o['dwell_s']:.3f} s, late error {o['late_error_deg']:.2f} deg, re-slack {o['reslack_count']}). "
+            f"The MVS there: dip {v['dip_deg']:.2f} deg, dwell {v['dwell_s']:.3f} s, late error "
+            f"{v['late_error_deg']:.2f} deg, re-slack {v['reslack_count']}. The default uses "
+            f"{dflt['dp_pa'] / 1e6:g} MPa.\n"
+        )
+    else:
+        text += f"\n## Fit: no dp_N in range gives the ORV a 2 deg dip: {fit}\n"
     if n_default != 2:
         text += (f"\nNOTE: {n_default} rows match the current default (expected 2, one per valve): "
                  "the default lies outside the swept values.\n")
@@ -400,6 +450,7 @@ def main(argv=None) -> int:
         "meta": meta,
         "rows": results,
         "grid_window": windows,
+        "fit_orv_dip": fit,
     }
     atomic_write(args.json, json.dumps(payload, indent=2, default=str) + "\n")
     print(f"wrote {args.md} and {args.json} in {wall:.1f} s")

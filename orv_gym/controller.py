@@ -15,6 +15,15 @@ It reads only what a bench controller has: the arm angle, the supply pressure,
 the muscle pressures and the known reference; its plant model is a nominal
 parameter vector (no model error unless the user passes a different one).
 
+Two laws (``ControllerParams.law``, docs/model.md section 7): ``"study"`` is
+the printed law above, unchanged; ``"corrected"`` (the default) adds, from the
+moment a recruited unit (state ``k >= 2``) first reads taut until the state
+changes, (a) PI gains referred to that unit's port flow gain
+(:func:`_referred_gain`) and (b) in the ORV, an orifice inversion through
+both paths into the unit, the supply and the cross-flow from the fully open
+port below (the spec's cross-flow law, ``min`` rule). Until then (state 1, the
+dwell) the two laws are identical.
+
 Priming (not specified by the study, documented in docs/model.md): the primed
 unit's port opens ``priming_fill_fraction`` of the stroke, on top of the
 bundle-following flow, until its pressure exceeds ``priming_detect_pa``
@@ -54,9 +63,7 @@ C_SKIP_UNIT = 14  # MVS only: 0-based unit taken out of the order (-1: none)
 C_SKIP_FROM = 15  # s: from when (the controller is told of the failure then)
 C_LAW = 16  # LAW_STUDY or LAW_CORRECTED
 C_GAIN_REF_DROP = 17  # Pa: the pressure drop the study's PI gains are referred to
-C_FLOOR = 18  # Pa: the recruited unit's pressure floor (corrected law)
-C_FLOOR_GAIN = 19  # opening (fraction of stroke) per Pa below the floor
-N_CTRL = 20
+N_CTRL = 18
 
 LAW_STUDY = 0
 LAW_CORRECTED = 1
@@ -68,9 +75,8 @@ CS_PRIMED_TAUT = 1
 CS_STATE = 2  # last recruitment state k (1-based)
 CS_PRIMING = 3  # last priming flag
 CS_RECRUITED_TAUT = 4  # the controlled unit (state >= 2) has read taut since its recruitment
-CS_LAST_ANGLE = 5  # the angle read at the previous control instant (NaN before the first)
-CS_TARGET = 6  # last spool targets (one per spool) ...
-N_CTRL_STATE_BASE = 6
+CS_TARGET = 5  # last spool targets (one per spool) ...
+N_CTRL_STATE_BASE = 5
 
 _DP_FLOOR = 1.0e3  # Pa, keeps the orifice inversion finite near saturation
 
@@ -188,15 +194,17 @@ def _share(t, k, ps, cp, p):
 
 @njit(cache=True)
 def _referred_gain(supply_side, ps, share, pk, p_below, cp, p):
-    """Factor (<= 1) that refers the study's PI gains to the controlled valve's flow gain (corrected law).
+    """Factor (<= 1) that refers the study's PI gains to the controlled port's flow gain (corrected law).
 
-    The study's gains (V/rad) act in state 1, where the controlled port sees a
-    drop of about ``C_GAIN_REF_DROP`` near saturation. A recruited unit's port
-    sees ``P_s - P_k`` towards supply (plus, in the ORV, the cross-flow path
-    from the fully open port below) or ``P_k`` towards the reservoir, so the
-    same volts would pass several times the flow. Of the nominal share and
-    the measured pressure, the one giving the larger flow gain is used: the
-    gain is never raised by a transient.
+    The study's gains (V/rad) were set for state 1, where the controlled port
+    sees about 60 kPa on average (reference case). A recruited unit carries a
+    small share, so its port sees ``P_s - P_k`` towards supply (in the ORV
+    plus the cross-flow path from the fully open port below) or ``P_k``
+    towards the reservoir: the same volts pass several times the flow. Above
+    the flow gain of a ``C_GAIN_REF_DROP`` drop the gains are scaled by
+    ``sqrt(C_GAIN_REF_DROP) / gain``. Of the nominal share and the measured
+    pressure, the one giving the larger flow gain is used, so that a
+    transient never raises the gains.
     """
     if supply_side:
         low = min(share, pk)
@@ -255,15 +263,10 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     if recruited_taut and orv and not priming:
         p_below = muscle_p[k - 2]
 
-    last_angle = cs[CS_LAST_ANGLE]
-    angle_rate = 0.0 if math.isnan(last_angle) else (angle - last_angle) / dt
-    cs[CS_LAST_ANGLE] = angle
-
     ref, _, _ = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
     error = ref - angle
     integral_next = cs[CS_INTEGRAL] + error * dt
     feedback = cp[C_KP] * error + cp[C_KI] * integral_next
-    floor_binds = False
 
     if orv:
         # ORV: one spool; priming unit k+1 needs the spool past port k
@@ -282,12 +285,6 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
             share = _share(t, k, ps, cp, p)
             feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[k - 1], p_below, cp, p)
         u_raw = u_ff + feedback
-        if recruited_taut and not priming:
-            pk = muscle_p[k - 1]
-            u_floor = _floor_voltage(angle_rate, ps, pk, p_below, base, s1, s2, direction, angle, cp, p)
-            if u_raw < u_floor and pk < cp[C_FLOOR]:
-                u_raw = u_floor
-                floor_binds = True
         lo, hi = cp[C_U_MIN], cp[C_U_MAX]
         u[0] = min(max(u_raw, lo), hi)
         controlled_raw = u_raw
@@ -314,12 +311,6 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
             share = _share(t, k, ps, cp, p)
             feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[controlled], -1.0, cp, p)
         u_raw += feedback
-        if recruited_taut:
-            pk = muscle_p[controlled]
-            u_floor = _floor_voltage(angle_rate, ps, pk, -1.0, 0.0, s1, s2, direction, angle, cp, p)
-            if u_raw < u_floor and pk < cp[C_FLOOR]:
-                u_raw = u_floor
-                floor_binds = True
         u[controlled] = min(max(u_raw, lo), hi)
         controlled_raw = u_raw
         if priming:
@@ -335,31 +326,9 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
 
     # conditional integration: no integration while saturated in the error's direction
     windup = (controlled_raw > hi and error > 0.0) or (controlled_raw < lo and error < 0.0)
-    windup = windup or (floor_binds and error < 0.0)
     if not (cp[C_ANTI_WINDUP] > 0.5 and windup):
         cs[CS_INTEGRAL] = integral_next
     return k, 1 if priming else 0
-
-
-@njit(cache=True)
-def _floor_voltage(angle_rate, ps, pk, p_below, base, s1, s2, direction, angle, cp, p):
-    """Lowest command that keeps a recruited, taut unit from going slack (corrected law).
-
-    The opening whose flow follows the bundle at the *measured* arm rate
-    (finite difference of the angle sensor) at the unit's current pressure,
-    plus ``C_FLOOR_GAIN`` per Pa below ``C_FLOOR``. Without it, a unit whose
-    share is small vents to zero whenever the arm runs ahead, goes slack, and
-    must de-slack again (the study law's chatter after recruitment).
-    """
-    width = p[L.P_XMAX]
-    x_b = p[L.P_XB0] + p[L.P_LEVER] * angle
-    area = active_area(x_b, p[L.P_L0], p[L.P_R0], p[L.P_A], p[L.P_B])
-    q_follow = area * p[L.P_LEVER] * max(angle_rate, 0.0)
-    gain = math.sqrt(max(ps - pk, _DP_FLOOR))
-    if p_below >= 0.0 and int(p[L.P_XF_RULE]) == L.RULE_MIN:
-        gain += math.sqrt(max(p_below - pk, 0.0))
-    x_min = q_follow / (p[L.P_CV] * gain) + cp[C_FLOOR_GAIN] * (cp[C_FLOOR] - pk) * width
-    return spool_voltage(base + min(x_min, width), s1, s2, direction, p)
 
 
 def pack_controller(
@@ -391,8 +360,6 @@ def pack_controller(
     cp[C_SKIP_FROM] = np.inf
     cp[C_LAW] = LAWS[controller.law]
     cp[C_GAIN_REF_DROP] = controller.gain_reference_drop_pa
-    cp[C_FLOOR] = controller.pressure_floor_pa
-    cp[C_FLOOR_GAIN] = controller.floor_gain_per_pa
     return cp
 
 
@@ -426,7 +393,6 @@ class BaselineController:
         """Forget the integrator and the recruitment memory (a new episode)."""
         self._cs[:] = 0.0
         self._cs[CS_STATE] = 1.0
-        self._cs[CS_LAST_ANGLE] = np.nan
         # spool targets start where initial_state puts the spools, at rest:
         # the controlled spool with no hysteresis history (direction 0 acts as
         # rising, matching the Dahl state h = 0), MVS upper valves vented

@@ -319,14 +319,11 @@ class ControllerParams:
     # the recruited unit has turned taut (docs/model.md, section 7).
     law: str = "corrected"
     gain_reference_drop_pa: float = 200e3  # drop the study's PI gains are referred to
-    pressure_floor_pa: float = 50e3  # a recruited, taut unit is not vented below this
-    floor_gain_per_pa: float = 1e-7  # opening (fraction of stroke) per Pa below the floor
 
     def validate(self) -> None:
         if self.law not in CONTROLLER_LAWS:
             raise ParameterError(f"ControllerParams.law must be one of {CONTROLLER_LAWS}, got {self.law!r}")
         _positive(self, "gain_reference_drop_pa")
-        _non_negative(self, "pressure_floor_pa", "floor_gain_per_pa")
         _non_negative(self, "kp_v_per_rad", "ki_v_per_rad_s", "priming_gain_per_pa")
         _positive(self, "priming_fill_fraction", "priming_detect_pa")
         _non_negative(self, "priming_hold_pa")

@@ -27,7 +27,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .params import LPM, PRESETS, ControllerParams, ParameterError, SolverParams, preset
+from .metrics import DIP_WINDOW_S
+from .params import CONTROLLER_LAWS, LPM, PRESETS, ControllerParams, ParameterError, SolverParams, preset
 from .simulation import SOLVERS, ArmTask, RunResult, simulate_arm, simulate_bench
 
 SCENARIOS = ("arm", "bench")
@@ -44,9 +45,10 @@ DEFAULTS = {
     "period": 0.5,
     "kth": 1.0,
     "units": 2,
+    "controller": "corrected",
 }
 # Options that only mean something for the arm scenario (default None = "not given").
-ARM_ONLY = ("valve", "dtheta", "mass", "period", "kth", "qn", "units")
+ARM_ONLY = ("valve", "dtheta", "mass", "period", "kth", "qn", "units", "controller")
 
 
 # ---------------------------------------------------------------------------
@@ -115,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--period", type=_period, default=None, metavar="S", help="rise time T (default 0.5)")
     parser.add_argument("--kth", type=_kth, default=None, metavar="K",
                         help="priming threshold factor in (0, 1] (default 1)")
+    parser.add_argument("--controller", choices=CONTROLLER_LAWS, default=None,
+                        help="baseline law: corrected (default) or study (the study's printed law)")
     parser.add_argument("--qn", type=_positive_float, default=None, metavar="LPM",
                         help="valve nominal flow in l/min (default: the preset's)")
     parser.add_argument("--units", type=_units, default=None, metavar="N",
@@ -209,12 +213,13 @@ def _run_arm(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple
     mass = DEFAULTS["mass"] if args.mass is None else args.mass
     period = DEFAULTS["period"] if args.period is None else args.period
     kth = DEFAULTS["kth"] if args.kth is None else args.kth
+    law = DEFAULTS["controller"] if args.controller is None else args.controller
     try:
         params = preset(name, **overrides)
         if params.arm.plant == "hanging_load":
             parser.error(f"--preset {name!r} is a bench preset (hanging load); use it with --scenario bench")
         task = ArmTask(rise_deg=dtheta, tip_mass_kg=mass, period_s=period)
-        controller = ControllerParams(kth=kth)
+        controller = ControllerParams(kth=kth, law=law)
         result = simulate_arm(params, task, controller, solver=args.solver)
     except ParameterError as exc:
         settings = _given_settings(args) or "defaults"
@@ -231,11 +236,15 @@ def _run_arm(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple
         "mass_kg": mass,
         "period_s": period,
         "kth": kth,
+        "controller": law,
         "qn_lpm": args.qn if args.qn is not None else round(params.valve.nominal_flow_m3_s / LPM, 9),
         "iae": m["iae"],
         "efficiency": m["efficiency"],
         "recruit_angles_deg": list(m["recruit_angles_deg"]),
         "dip_deg": m["dip_deg"],
+        "late_error_deg": m["late_error_deg"],
+        "reslack_count": m["reslack_count"],
+        "dwell_s": m["dwell_s"],
         "max_abs_error_deg": m["max_abs_error_deg"],
         "final_error_deg": m["final_error_deg"],
         "work_j": m.get("work_j"),
@@ -287,7 +296,7 @@ def _human(summary: dict) -> str:
     if s["scenario"] == "arm":
         lines.append(
             f"scenario     arm: {s['dtheta_deg']:g} deg rise to 0 deg in {s['period_s']:g} s, tip mass "
-            f"{s['mass_kg']:g} kg, kth {s['kth']:g}, Q_N {s['qn_lpm']:g} l/min, {s['units']} units"
+            f"{s['mass_kg']:g} kg, kth {s['kth']:g} ({s['controller']} law), Q_N {s['qn_lpm']:g} l/min, {s['units']} units"
         )
     else:
         lines.append(f"scenario     bench: constant-speed ORV spool, hanging load, {s['units']} muscles")
@@ -303,6 +312,9 @@ def _human(summary: dict) -> str:
             f"efficiency   {_fmt(s['efficiency'], '.3f')}",
             f"recruitment  {angles + ' deg' if angles else 'none'}",
             f"dip          {_fmt(s['dip_deg'], '.3f', 'deg')}",
+            f"dwell        {_fmt(s['dwell_s'], '.3f', 's')}",
+            f"late error   {_fmt(s['late_error_deg'], '.3f', 'deg')} (from {DIP_WINDOW_S:g} s after recruitment)",
+            f"re-slacks    {s['reslack_count'] if s['reslack_count'] is not None else 'n/a'}",
             f"max |error|  {_fmt(s['max_abs_error_deg'], '.3f', 'deg')}",
             f"final error  {_fmt(s['final_error_deg'], '.3f', 'deg')}",
         ]

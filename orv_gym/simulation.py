@@ -75,6 +75,12 @@ class ArmTask:
 REFERENCE_CASE = ArmTask()
 PAPER_RISES_DEG = (20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
 PAPER_MASSES_KG = (1.0, 1.4, 1.8, 2.2)
+# The envs' default task distribution (the benchmark task): the study's rises,
+# tip masses from 1.4 kg, where muscle 2 is recruited in most episodes
+# (benchmarks/task_distribution.py measures the fraction); the study's grid
+# stays available by name ("paper").
+BENCHMARK_MASS_RANGE_KG = (1.4, 2.2)
+BENCHMARK_MASSES_KG = (1.4, 1.6, 1.8, 2.0, 2.2)
 KTH_SWEEP = (1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4)
 QN_SWEEP_LPM = (4.0, 8.0, 16.0, 32.0, 63.0)
 

@@ -7,8 +7,12 @@ COMMON = """
     hydraulic McKibben muscles recruited in order, like motor units. The task is
     the study's: track a half-cosine rise of `dtheta` degrees in `period` seconds
     ending at horizontal (0 deg), with the tip mass `mass`. Each episode draws
-    its task from the configured ranges (default: the study's condition grid,
-    20..45 deg, 1.0..2.2 kg, 0.5 s). The physics (ideal muscles with slack and
+    its task uniformly from the configured ranges. The default is the
+    benchmark task, 20..45 deg, 1.4..2.2 kg, 0.5 s: the study's rises with
+    the tip masses at which muscle 2 must be recruited in most episodes (78 %
+    of episodes recruit, `benchmarks/task_distribution.py`, against 54 % over
+    the study's 1.0..2.2 kg range), because recruitment is the system's
+    defining difficulty. The study's grid is `mass_kg=(1.0, 2.2)`. The physics (ideal muscles with slack and
     de-slacking, spool valves with hysteresis and end stops, accumulator,
     motor-pump and relief valve) is `docs/model.md`; it is integrated at full
     fidelity every `control_dt` (1 ms) by the same compiled solver that
@@ -85,10 +89,13 @@ COMMON = """
     * `preset_name` ("default"), `overrides` (dict of dotted parameter names, e.g.
       `{"valve.nominal_flow_m3_s": 5e-4}`): the plant (see `orv_gym.params`).
     * `control_dt` (1e-3 s), `agent_dt` (= control_dt): physics/controller period and agent period.
-    * `dtheta_deg` ((20, 45)), `mass_kg` ((1.0, 2.2)), `period_s` (0.5), each a value or a
+    * `dtheta_deg` ((20, 45)), `mass_kg` ((1.4, 2.2)), `period_s` (0.5), each a value or a
       (low, high) range sampled per episode; `hold_s` (0): time held at the top.
       `reset(options={"dtheta_deg": ..., "mass_kg": ..., "period_s": ...})` fixes them for one episode.
     * `kth` (1.0): the baseline's priming threshold (residual mode; initial value in threshold mode).
+    * `controller` ("corrected" | "study"): the baseline law under the residual and threshold
+      modes and `BaselinePolicy`: the corrected law (default; docs/model.md, section 7) or the
+      study's printed law unchanged.
     * `action_mode` ("direct" | "residual" | "threshold"), `residual_scale_v` (2.0 V).
     * `reward_tracking` (100), `reward_energy` (1e-3), `reward_failure` (1.0).
     * `obs_noise` ({"angle_rad": std, "pressure_pa": std}), Gaussian, from `np_random`.

@@ -15,8 +15,8 @@ from ..controller import C_KTH, BaselineController, pack_controller
 from ..integrate.fast import error_scale, workspace_size
 from ..model import layout as L
 from ..model.initial import initial_state
-from ..params import PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
-from ..simulation import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
+from ..params import CONTROLLER_LAWS, PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
+from ..simulation import BENCHMARK_MASS_RANGE_KG, PAPER_RISES_DEG, ArmTask
 from . import kernel as K
 from .faults import BURST_PORTS, parse_faults
 
@@ -78,10 +78,11 @@ class MuscleArmEnv(gym.Env):
         control_dt: float = 1.0e-3,
         agent_dt: float | None = None,
         dtheta_deg: float | Sequence[float] = (min(PAPER_RISES_DEG), max(PAPER_RISES_DEG)),
-        mass_kg: float | Sequence[float] = (min(PAPER_MASSES_KG), max(PAPER_MASSES_KG)),
+        mass_kg: float | Sequence[float] = BENCHMARK_MASS_RANGE_KG,
         period_s: float | Sequence[float] = 0.5,
         hold_s: float = 0.0,
         kth: float = 1.0,
+        controller: str = "corrected",
         action_mode: str = "direct",
         residual_scale_v: float = 2.0,
         reward_tracking: float = RewardWeights.tracking_per_rad_s,
@@ -143,6 +144,9 @@ class MuscleArmEnv(gym.Env):
         if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
             raise ValueError(f"kth must be in (0, 1], got {kth!r}")
         self.kth = float(kth)
+        if controller not in CONTROLLER_LAWS:
+            raise ValueError(f"controller must be one of {CONTROLLER_LAWS}, got {controller!r}")
+        self.controller = controller
         if not (isinstance(residual_scale_v, (int, float)) and not isinstance(residual_scale_v, bool)
                 and math.isfinite(residual_scale_v) and residual_scale_v > 0):
             raise ValueError(f"residual_scale_v must be > 0, got {residual_scale_v!r}")
@@ -295,7 +299,7 @@ class MuscleArmEnv(gym.Env):
         self._h_max = self.control_dt / self.solver.substeps
         self._h_first[0] = np.inf
         self._controller = BaselineController(
-            model, ControllerParams(kth=self.kth), self.control_dt, task.initial_angle_rad, task.rise_rad, period
+            model, ControllerParams(kth=self.kth, law=self.controller), self.control_dt, task.initial_angle_rad, task.rise_rad, period
         )
         if self._skip:
             self._controller.skip_unit(self.faults.muscle_unit, fault_draws["muscle_onset_s"])
