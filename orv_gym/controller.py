@@ -326,6 +326,27 @@ class BaselineController:
     def integral(self) -> float:
         return float(self._cs[CS_INTEGRAL])
 
+    @property
+    def packed_settings(self) -> np.ndarray:
+        """The packed settings vector (``C_*`` indices) the compiled :func:`baseline_command` reads.
+
+        The live array, not a copy: the compiled environment step reads it in
+        place, and the setters above write into it.
+        """
+        return self._cp
+
+    @property
+    def state(self) -> np.ndarray:
+        """The controller's memory (``CS_*`` indices: PI integral, recruitment, priming, spool targets).
+
+        The live array, not a copy: :func:`baseline_command` updates it in place.
+        """
+        return self._cs
+
+    @property
+    def state_size(self) -> int:
+        return int(self._cs.shape[0])
+
     def set_reference(self, initial_angle_rad: float, rise_rad: float, period_s: float) -> None:
         self._cp[C_REF_INITIAL] = initial_angle_rad
         self._cp[C_REF_RISE] = rise_rad

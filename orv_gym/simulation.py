@@ -21,69 +21,23 @@ from .integrate.reference import ReferenceIntegrator
 from .model import layout as L
 from .model.initial import initial_state
 from .model.system import muscle_pressures
-from .params import ControllerParams, ParameterError, SolverParams, SystemParams, apply_overrides
-from .reference import half_cosine
+from .params import ControllerParams, ParameterError, SolverParams, SystemParams
+from .tasks import (  # re-exported: the runner's callers name their tasks from here too
+    KTH_SWEEP,
+    PAPER_MASSES_KG,
+    PAPER_RISES_DEG,
+    QN_SWEEP_LPM,
+    REFERENCE_CASE,
+    ArmTask,
+    condition_grid,
+)
+
+__all__ = [
+    "SOLVERS", "ArmTask", "BenchTask", "RunResult", "Trajectory", "make_integrator", "simulate_arm", "simulate_bench",
+    "KTH_SWEEP", "PAPER_MASSES_KG", "PAPER_RISES_DEG", "QN_SWEEP_LPM", "REFERENCE_CASE", "condition_grid",
+]
 
 SOLVERS = ("fast", "reference")
-
-STATUS_NAMES = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}
-
-
-@dataclass(frozen=True)
-class ArmTask:
-    """A half-cosine rise of ``rise_deg`` in ``period_s`` ending at ``final_angle_deg``."""
-
-    rise_deg: float = 20.0
-    tip_mass_kg: float = 2.2
-    period_s: float = 0.5
-    final_angle_deg: float = 0.0
-    hold_s: float = 0.0
-
-    def validate(self) -> ArmTask:
-        for name in ("rise_deg", "tip_mass_kg", "period_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ParameterError(f"ArmTask.{name} must be a finite number > 0, got {value!r}")
-        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise ParameterError(f"ArmTask.hold_s must be >= 0, got {self.hold_s!r}")
-        if not math.isfinite(self.final_angle_deg):
-            raise ParameterError(f"ArmTask.final_angle_deg must be finite, got {self.final_angle_deg!r}")
-        return self
-
-    @property
-    def initial_angle_rad(self) -> float:
-        return math.radians(self.final_angle_deg - self.rise_deg)
-
-    @property
-    def rise_rad(self) -> float:
-        return math.radians(self.rise_deg)
-
-    @property
-    def duration_s(self) -> float:
-        return self.period_s + self.hold_s
-
-    def reference(self, t: float) -> tuple[float, float, float]:
-        return half_cosine(t, self.initial_angle_rad, self.rise_rad, self.period_s)
-
-    def apply(self, params: SystemParams) -> SystemParams:
-        """The plant for this task: tip mass set, operating range checked."""
-        params = apply_overrides(params, {"arm.tip_mass_kg": float(self.tip_mass_kg)}).validate()
-        params.check_angle_range(self.initial_angle_rad, math.radians(self.final_angle_deg))
-        return params
-
-
-REFERENCE_CASE = ArmTask()
-PAPER_RISES_DEG = (20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
-PAPER_MASSES_KG = (1.0, 1.4, 1.8, 2.2)
-KTH_SWEEP = (1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4)
-QN_SWEEP_LPM = (4.0, 8.0, 16.0, 32.0, 63.0)
-
-
-def condition_grid(
-    rises_deg=PAPER_RISES_DEG, masses_kg=PAPER_MASSES_KG, period_s: float = 0.5
-) -> list[ArmTask]:
-    """The study's parametric grid: every rise x tip mass, each ending at 0 deg."""
-    return [ArmTask(rise_deg=r, tip_mass_kg=m, period_s=period_s) for r in rises_deg for m in masses_kg]
 
 
 def make_integrator(packed: np.ndarray, solver: str, solver_params: SolverParams):
@@ -157,6 +111,7 @@ def simulate_arm(
         )
     T = steps + 1
     out = _allocate(T, n, ns, y.shape[0])
+    spool = L.state_slices(n, ns)["spool"]
     pressures = np.zeros(n)
     u = np.zeros(ns)
     status = 0
@@ -166,7 +121,7 @@ def simulate_arm(
         t = i * dt
         supply = muscle_pressures(y, packed, pressures)
         k, priming = ctrl.command(t, y[0], supply, pressures, u)
-        _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, packed)
+        _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, spool)
         last = i
         if i == steps or status != 0:
             break
@@ -182,7 +137,7 @@ def simulate_arm(
     metrics["energy_supply_j"] = float(traj.quad[i_end, L.QD_E_SUPPLY])
     return RunResult(
         trajectory=traj, metrics=metrics, valve=plant.valve_type, solver=solver,
-        status=STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
+        status=L.STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
     )
 
 
@@ -195,15 +150,13 @@ def _allocate(T: int, n: int, ns: int, N: int) -> dict:
     }
 
 
-def _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, packed) -> None:
-    n = int(packed[L.P_N_UNITS])
-    ns = out["spool"].shape[1]
+def _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, spool: slice) -> None:
     out["time"][i] = t
     out["angle"][i] = y[0]
     out["reference"][i] = task.reference(t)[0] if task is not None else 0.0
     out["supply_pressure"][i] = supply
     out["muscle_pressures"][i] = pressures
-    out["spool"][i] = y[2 + n:2 + n + ns]
+    out["spool"][i] = y[spool]
     out["command"][i] = u
     out["recruitment"][i] = k
     out["priming"][i] = priming
@@ -253,6 +206,7 @@ def simulate_bench(
     n, ns = params.n_units, params.n_spools
     steps = int(round(task.duration_s(params) / dt))
     out = _allocate(steps + 1, n, ns, y.shape[0])
+    spool = L.state_slices(n, ns)["spool"]
     pressures = np.zeros(n)
     u = np.zeros(ns)
     status = 0
@@ -260,7 +214,7 @@ def simulate_bench(
     started = _time.perf_counter()
     for i in range(steps + 1):
         supply = muscle_pressures(y, packed, pressures)
-        _record(out, i, i * dt, y, quad, supply, pressures, u, 0, 0, None, packed)
+        _record(out, i, i * dt, y, quad, supply, pressures, u, 0, 0, None, spool)
         last = i
         if i == steps or status != 0:
             break
@@ -278,5 +232,5 @@ def simulate_bench(
     }
     return RunResult(
         trajectory=traj, metrics=metrics, valve="orv", solver=solver,
-        status=STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
+        status=L.STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
     )

@@ -16,12 +16,13 @@ from ..integrate.fast import error_scale, workspace_size
 from ..model import layout as L
 from ..model.initial import initial_state
 from ..params import PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
-from ..simulation import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
+from ..tasks import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
 from . import kernel as K
 from .faults import BURST_PORTS, parse_faults
+from .observation import ObservationLayout
+from .ranges import positive_range
 
 ACTION_MODES = ("direct", "residual", "threshold")
-STATUS_TEXT = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}
 # randomization factors: name -> dotted parameter they multiply
 RANDOMIZABLE = {
     "tip_mass": "arm.tip_mass_kg",
@@ -32,26 +33,6 @@ RANDOMIZABLE = {
 NOISE_KEYS = ("angle_rad", "pressure_pa")
 DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
-
-
-def _range(name: str, value: Any, positive: bool = True) -> tuple[float, float]:
-    """A fixed value or a (low, high) range, validated, as (low, high)."""
-    def number(v):
-        return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-
-    if number(value):
-        lo = hi = float(value)
-    elif isinstance(value, (tuple, list)) and len(value) == 2 and all(number(v) for v in value):
-        lo, hi = (float(v) for v in value)
-    else:
-        raise ValueError(f"{name} must be a number or a (low, high) pair of numbers, got {value!r}")
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if lo > hi:
-        raise ValueError(f"{name} range must have low <= high, got {value!r}")
-    if positive and lo <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -132,9 +113,9 @@ class MuscleArmEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.agent_dt))}
 
         # --- task ranges ---------------------------------------------------------
-        self.dtheta_range = _range("dtheta_deg", dtheta_deg)
-        self.mass_range = _range("mass_kg", mass_kg)
-        self.period_range = _range("period_s", period_s)
+        self.dtheta_range = positive_range("dtheta_deg", dtheta_deg)
+        self.mass_range = positive_range("mass_kg", mass_kg)
+        self.period_range = positive_range("period_s", period_s)
         if not (isinstance(hold_s, (int, float)) and math.isfinite(hold_s) and hold_s >= 0):
             raise ValueError(f"hold_s must be a finite number >= 0, got {hold_s!r}")
         self.hold_s = float(hold_s)
@@ -169,7 +150,7 @@ class MuscleArmEnv(gym.Env):
         for key, value in (randomize or {}).items():
             if key not in RANDOMIZABLE:
                 raise ValueError(f"unknown randomize key {key!r}; known: {sorted(RANDOMIZABLE)}")
-            self.randomize[key] = _range(f"randomize[{key!r}]", value)
+            self.randomize[key] = positive_range(f"randomize[{key!r}]", value)
         self.faults = parse_faults(faults, self.n_units)
         self._skip = self.faults.muscle_skip and self.valve_type == "mvs" and self.faults.muscle_unit is not None
         self._noise_on = self._noise_on or self.faults.any_sensor_bias
@@ -196,6 +177,7 @@ class MuscleArmEnv(gym.Env):
         else:
             shape = (1,)
         self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
+        self.obs_layout = ObservationLayout(self.n_units, self.n_spools, len(self.preview_s))
         obs_lo, obs_hi = self._observation_bounds()
         self._obs_lo, self._obs_hi = obs_lo.astype(np.float64), obs_hi.astype(np.float64)
         self.observation_space = spaces.Box(obs_lo, obs_hi, dtype=np.float32)
@@ -235,33 +217,9 @@ class MuscleArmEnv(gym.Env):
 
     # ------------------------------------------------------------------ spaces
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        n, ns, P = self.n_units, self.n_spools, len(self.preview_s)
-        lo, hi = [], []
-
-        def add(count, low, high):
-            lo.extend([low] * count)
-            hi.extend([high] * count)
-
-        add(1, -4.0, 4.0)  # reference angle / (pi/4)
-        add(1, -40.0, 40.0)  # reference rate / 2.5 rad/s
-        add(1, -4.0, 4.0)  # angle
-        add(1, -40.0, 40.0)  # rate
-        add(1, -40.0, 40.0)  # error / 0.1 rad
-        add(1, -1000.0, 1000.0)  # integral of error / 0.01 rad s
-        add(P, -40.0, 40.0)  # reference preview, change from now / 0.1 rad
-        add(1, -4.0, 4.0)  # initial angle of the reference
-        add(1, 0.0, 4.0)  # rise of the reference
-        add(1, 0.0, 1000.0)  # period of the reference / 0.5 s
-        add(1, 0.0, 100.0)  # nominal tip mass / 2.2 kg
-        add(1, 0.0, 5.0)  # supply pressure / nominal pre-charge
-        add(n, 0.0, 5.0)  # muscle pressures / nominal pre-charge
         s_lo, s_hi = L.spool_limits(self.nominal)
         w = self.nominal.valve.rated_stroke_m
-        add(ns, s_lo / w - 0.5, s_hi / w + 0.5)  # spool positions / stroke
-        add(1, 0.0, 1.0)  # recruitment state / n
-        add(1, 0.0, 1.0)  # priming flag
-        add(1, 0.0, 1000.0)  # reference phase t / period
-        return np.asarray(lo, dtype=np.float32), np.asarray(hi, dtype=np.float32)
+        return self.obs_layout.bounds(s_lo / w - 0.5, s_hi / w + 0.5)
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -299,8 +257,8 @@ class MuscleArmEnv(gym.Env):
         )
         if self._skip:
             self._controller.skip_unit(self.faults.muscle_unit, fault_draws["muscle_onset_s"])
-        self._cp = self._controller._cp
-        self._cs = self._controller._cs
+        self._cp = self._controller.packed_settings
+        self._cs = self._controller.state
         known_failed = self.faults.muscle_unit if (self._skip and fault_draws.get("muscle_onset_s") == 0.0) else None
         try:
             y0, _ = initial_state(plant, task.initial_angle_rad, skipped_unit=known_failed)
@@ -438,7 +396,7 @@ class MuscleArmEnv(gym.Env):
             reward = -w.failure
         if want_info:
             info = self._info()
-            info["status"] = STATUS_TEXT[status]
+            info["status"] = L.STATUS_NAMES[status]
         else:
             info = None
         if terminated or truncated:
@@ -478,10 +436,10 @@ class MuscleArmEnv(gym.Env):
         s[K.SIG_REFERENCE] = ref
         s[K.SIG_SUPPLY] = supply
         s[K.SIG_KTH] = self._cp[C_KTH]
-        s[K.SIG_RECRUITMENT] = round(float(self._last_obs[-3]) * self.n_units)
+        s[K.SIG_RECRUITMENT] = round(float(self._last_obs[self.obs_layout.recruitment]) * self.n_units)
         n, ns = self.n_units, self.n_spools
         s[K.N_SIG:K.N_SIG + n] = self._p_true
-        s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[2 + n:2 + n + ns]
+        s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[L.state_slices(n, ns)["spool"]]
 
     def _info(self) -> dict[str, Any]:
         s = self._sig

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .ranges import value_or_range
+
 BURST_PORTS = 10.0  # a burst muscle vents through ten port openings
 NAMED_SCENARIOS: dict[str, dict[str, Any]] = {
     "none": {},
@@ -38,20 +40,7 @@ NAMED_SCENARIOS: dict[str, dict[str, Any]] = {
 
 
 def _value_or_range(name: str, value: Any, lo_ok: float = -math.inf) -> tuple[float, float]:
-    def number(v):
-        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
-    if number(value):
-        lo = hi = float(value)
-    elif isinstance(value, (tuple, list)) and len(value) == 2 and all(number(v) for v in value):
-        lo, hi = float(value[0]), float(value[1])
-    else:
-        raise ValueError(f"faults: {name} must be a number or a (low, high) pair of numbers, got {value!r}")
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-        raise ValueError(f"faults: {name} must be finite with low <= high, got {value!r}")
-    if lo < lo_ok:
-        raise ValueError(f"faults: {name} must be >= {lo_ok}, got {value!r}")
-    return lo, hi
+    return value_or_range(f"faults: {name}", value, lo_ok)
 
 
 @dataclass(frozen=True)

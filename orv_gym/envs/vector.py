@@ -24,7 +24,8 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from . import kernel as K
-from .base import STATUS_TEXT, THRESHOLD_KTH_MIN, MuscleArmEnv
+from ..model.layout import STATUS_NAMES
+from .base import THRESHOLD_KTH_MIN, MuscleArmEnv
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
@@ -238,7 +239,7 @@ class MuscleArmVectorEnv(VectorEnv):
             "energy_in_j": sig[:, K.SIG_E_IN].copy(),
             "energy_supply_j": sig[:, K.SIG_E_SUPPLY].copy(),
             "control_steps": sig[:, K.SIG_CONTROL_STEPS].astype(np.int64),
-            "status": np.array([STATUS_TEXT[int(s)] for s in self._status], dtype=object),
+            "status": np.array([STATUS_NAMES[int(s)] for s in self._status], dtype=object),
         }
         infos: dict[str, Any] = {}
         for key, value in values.items():

@@ -35,7 +35,7 @@ from ..params import STRAIN_MARGIN
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
-STATUS_NONFINITE = 2
+STATUS_NONFINITE = L.STATUS_NON_FINITE
 
 
 @njit(cache=True)

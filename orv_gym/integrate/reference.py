@@ -72,7 +72,7 @@ class ReferenceIntegrator:
         """Contact events for free coordinates, release events for pinned ones."""
         p = self.params
         n, ns = self.n, self.ns
-        i_s, i_sv = 2 + n, 2 + n + ns
+        i_s, i_sv = L.Y_FLUID0 + n, L.Y_FLUID0 + n + ns
         s_min, s_max = p[L.P_S_MIN], p[L.P_S_MAX]
         events, kinds = [], []
         stop_accelerations(z[: self.N], u, p, self._acc)
@@ -132,7 +132,7 @@ class ReferenceIntegrator:
         z = np.concatenate((y, quad))
         t, t_end = 0.0, dt
         n, ns = self.n, self.ns
-        i_s, i_sv = 2 + n, 2 + n + ns
+        i_s, i_sv = L.Y_FLUID0 + n, L.Y_FLUID0 + n + ns
         for _ in range(10000):
             if t_end - t <= 1e-15:
                 break
@@ -164,5 +164,5 @@ class ReferenceIntegrator:
         quad[:] = z[self.N:]
         status = evaluate(y, u, self.params, self._dy, self._qr, self._jac, False, 0.0, self._work)
         if not np.all(np.isfinite(y)):
-            return 2
+            return L.STATUS_NON_FINITE
         return status

@@ -96,6 +96,18 @@ SUPPLY_REGULATED = 1
 SPOOL_DYNAMIC = 0
 SPOOL_PRESCRIBED = 1
 
+# --- status codes of the model, the integrators and the environments' steps --------
+STATUS_OK = 0
+STATUS_STRAIN_OUT_OF_RANGE = 1  # a muscle left its contraction-strain range (the arm dropped out of it)
+STATUS_NON_FINITE = 2  # the state is no longer finite
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_STRAIN_OUT_OF_RANGE: "muscle_strain_out_of_range",
+                STATUS_NON_FINITE: "non_finite_state"}
+
+# --- state vector positions (see the module docstring; state_slices names them all) --------
+Y_ANGLE = 0
+Y_RATE = 1
+Y_FLUID0 = 2  # the n muscle fluid volumes start here, then the spools: Y_FLUID0 + n
+
 # --- quadrature vector indices ------------------------------------------------
 QD_WORK = 0  # W_bundle = int F_bundle x_b' dt (J)
 QD_E_IN = 1  # spec's E_in = int P_s sum_i V_i' dt (J)
@@ -109,19 +121,19 @@ N_QUAD = 8
 
 
 def state_size(n_units: int, n_spools: int) -> int:
-    return 2 + n_units + 3 * n_spools + 3
+    return Y_FLUID0 + n_units + 3 * n_spools + 3
 
 
 def state_slices(n_units: int, n_spools: int) -> dict[str, slice | int]:
     """Named positions in the state vector (for Python-side readers)."""
-    m0 = 2
+    m0 = Y_FLUID0
     s0 = m0 + n_units
     v0 = s0 + n_spools
     h0 = v0 + n_spools
     g0 = h0 + n_spools
     return {
-        "angle": 0,
-        "rate": 1,
+        "angle": Y_ANGLE,
+        "rate": Y_RATE,
         "fluid_volume": slice(m0, s0),
         "spool": slice(s0, v0),
         "spool_velocity": slice(v0, h0),

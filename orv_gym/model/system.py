@@ -36,8 +36,8 @@ from .valves import (
     spool_acceleration,
 )
 
-STATUS_OK = 0
-STATUS_STRAIN_OUT_OF_RANGE = 1
+STATUS_OK = L.STATUS_OK
+STATUS_STRAIN_OUT_OF_RANGE = L.STATUS_STRAIN_OUT_OF_RANGE
 
 # margin (in strain) kept from the window's ends: outside it the model reports
 # the failure and evaluates the muscle at the margin, rather than return a NaN
@@ -76,8 +76,8 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     n = int(p[L.P_N_UNITS])
     orv = int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV
     ns = 1 if orv else n
-    i_m = 2
-    i_s = 2 + n
+    i_m = L.Y_FLUID0
+    i_s = L.Y_FLUID0 + n
     i_sv = i_s + ns
     i_h = i_sv + ns
     i_g = i_h + ns
@@ -395,11 +395,11 @@ def muscle_pressures(y, p, out):
     xb = min(max(xb, (p[L.P_EPS_MIN] + _EPS_MARGIN) * l0), (p[L.P_EPS_MAX] - _EPS_MARGIN) * l0)
     Vb = volume(xb, l0, p[L.P_R0], p[L.P_A], p[L.P_B])
     for i in range(n):
-        m = y[2 + i]
+        m = y[L.Y_FLUID0 + i]
         out[i] = p[L.P_K] * math.log(m / Vb) if m > Vb else 0.0
     orv = int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV
     ns = 1 if orv else n
-    i_g = 2 + n + 3 * ns
+    i_g = L.Y_FLUID0 + n + 3 * ns  # the gas volume follows the spool positions, velocities, hysteresis
     return supply_pressure(y[i_g], p[L.P_PSI], p[L.P_VSI], p[L.P_PATM], p[L.P_GAS_ABS] > 0.5)
 
 
@@ -418,7 +418,7 @@ def stop_accelerations(y, u, p, out):
     """
     n = int(p[L.P_N_UNITS])
     ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
-    i_s = 2 + n
+    i_s = L.Y_FLUID0 + n
     dynamic = int(p[L.P_SPOOL_MODE]) == L.SPOOL_DYNAMIC
     dahl = int(p[L.P_HYST_MODEL]) == L.HYST_DAHL
     for j in range(ns):

@@ -1,0 +1,134 @@
+"""The study's feedforward + PI baseline as a Stable-Baselines3-style policy (``BaselinePolicy``).
+
+``BaselinePolicy.predict`` has SB3's signature, so
+``stable_baselines3.common.evaluation.evaluate_policy`` (and ``evaluate.py``)
+score it exactly like a trained model, on ``ORVArm-v0`` / ``MVSArm-v0`` in
+``action_mode="direct"``. It reads only the observation (sensors, reference,
+task) and keeps the controller's memory (PI integral, recruitment and
+priming memory, hysteresis-compensation direction) in the recurrent ``state``
+that SB3 threads through ``predict``, reset where ``episode_start`` is set.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .controller import (
+    C_DT,
+    C_REF_INITIAL,
+    C_REF_PERIOD,
+    C_REF_RISE,
+    BaselineController,
+    baseline_command,
+)
+from .envs import kernel
+from .envs.observation import ObservationLayout
+from .model import layout
+from .params import ControllerParams, SystemParams
+from .tasks import ArmTask
+
+
+class BaselinePolicy:
+    """Feedforward + PI with orderly recruitment, acting through the env's direct action mode.
+
+    Build it from the environment it will act in (``BaselinePolicy.from_env``)
+    so that it knows the nominal plant model and the observation layout; it
+    assumes no model error beyond what the env randomizes.
+    """
+
+    def __init__(self, nominal: SystemParams, agent_dt: float, n_preview: int, kth: float = 1.0) -> None:
+        self.nominal = nominal
+        self.agent_dt = float(agent_dt)
+        self.n_preview = int(n_preview)
+        self.kth = float(kth)
+        self.n_units = nominal.n_units
+        self.n_spools = nominal.n_spools
+        self.u_lo, self.u_hi = layout.input_limits(nominal)
+        self._template = BaselineController(nominal, ControllerParams(kth=kth), agent_dt, -0.3, 0.3, 0.5)
+        self._settings = self._template.packed_settings.copy()
+        self._settings[C_DT] = self.agent_dt
+        self.state_size = self._template.state_size
+        self._models: dict[float, np.ndarray] = {}
+        self._u = np.zeros(self.n_spools)
+        self._pressures = np.zeros(self.n_units)
+        self.obs_layout = ObservationLayout(self.n_units, self.n_spools, self.n_preview)
+        self.obs_size = self.obs_layout.size
+
+    @classmethod
+    def from_env(cls, env: Any) -> BaselinePolicy:
+        base = env.unwrapped
+        if getattr(base, "action_mode", None) != "direct":
+            raise ValueError(
+                f"BaselinePolicy acts through action_mode='direct', the env has {getattr(base, 'action_mode', None)!r}"
+            )
+        return cls(base.nominal, base.agent_dt, len(base.preview_s), base.kth)
+
+    def initial_state(self, n_envs: int) -> np.ndarray:
+        state = np.zeros((n_envs, self.state_size))
+        for b in range(n_envs):
+            self._template.reset()
+            state[b] = self._template.state
+        return state
+
+    def _model(self, mass_kg: float) -> np.ndarray:
+        key = round(mass_kg, 9)
+        if key not in self._models:
+            task = ArmTask(tip_mass_kg=key)
+            self._models[key] = layout.pack_params(task.apply(self.nominal))
+        return self._models[key]
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None, :]
+        if obs.ndim != 2 or obs.shape[1] != self.obs_size:
+            raise ValueError(
+                f"observation must have shape ({self.obs_size},) or (batch, {self.obs_size}), "
+                f"got {np.shape(observation)}"
+            )
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observation contains NaN or inf")
+        batch = obs.shape[0]
+        if state is None:
+            state = self.initial_state(batch)
+        else:
+            state = np.array(state, dtype=np.float64, copy=True)
+            if state.shape != (batch, self.state_size):
+                raise ValueError(f"state must have shape ({batch}, {self.state_size}), got {state.shape}")
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.shape[0] != batch:
+                raise ValueError(f"episode_start must have {batch} entries, got {starts.shape[0]}")
+            if starts.any():
+                fresh = self.initial_state(1)[0]
+                state[starts] = fresh
+        actions = np.zeros((batch, self.n_spools), dtype=np.float32)
+        supply_scale = self.nominal.power.precharge_pressure_pa
+        ol = self.obs_layout
+        i_task = ol.task.start
+        for b in range(batch):
+            o = obs[b]
+            initial = o[i_task] * kernel.ANGLE_SCALE
+            rise = o[i_task + 1] * kernel.ANGLE_SCALE
+            period = o[i_task + 2] * kernel.PERIOD_SCALE
+            mass = o[i_task + 3] * kernel.MASS_SCALE
+            cp = self._settings
+            cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD] = initial, rise, period
+            t = o[ol.phase] * period
+            angle = o[ol.angle] * kernel.ANGLE_SCALE
+            supply = o[ol.supply] * supply_scale
+            self._pressures[:] = o[ol.pressures] * supply_scale
+            baseline_command(t, angle, supply, self._pressures, cp, self._model(mass), state[b], self._u)
+            actions[b] = 2.0 * (self._u - self.u_lo) / (self.u_hi - self.u_lo) - 1.0
+        if single:
+            return actions[0], state
+        return actions, state

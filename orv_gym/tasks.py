@@ -1,0 +1,93 @@
+"""The tracking task and the study's condition grids: what the arm is asked to do.
+
+:class:`ArmTask` is one half-cosine rise (rise, tip mass, period, final
+angle, hold); the simulation runner, the environments, the baseline policy
+and the evaluation all build their tasks from it. The grids of the study
+(rises x tip masses, the k_th and Q_N sweeps) and the few conditions the
+training's periodic evaluation uses live here too, so every layer draws
+them from one place.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ParameterError, SystemParams, apply_overrides
+from .reference import half_cosine
+
+
+@dataclass(frozen=True)
+class ArmTask:
+    """A half-cosine rise of ``rise_deg`` in ``period_s`` ending at ``final_angle_deg``."""
+
+    rise_deg: float = 20.0
+    tip_mass_kg: float = 2.2
+    period_s: float = 0.5
+    final_angle_deg: float = 0.0
+    hold_s: float = 0.0
+
+    def validate(self) -> ArmTask:
+        for name in ("rise_deg", "tip_mass_kg", "period_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"ArmTask.{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise ParameterError(f"ArmTask.hold_s must be >= 0, got {self.hold_s!r}")
+        if not math.isfinite(self.final_angle_deg):
+            raise ParameterError(f"ArmTask.final_angle_deg must be finite, got {self.final_angle_deg!r}")
+        return self
+
+    @property
+    def initial_angle_rad(self) -> float:
+        return math.radians(self.final_angle_deg - self.rise_deg)
+
+    @property
+    def rise_rad(self) -> float:
+        return math.radians(self.rise_deg)
+
+    @property
+    def duration_s(self) -> float:
+        return self.period_s + self.hold_s
+
+    def reference(self, t: float) -> tuple[float, float, float]:
+        return half_cosine(t, self.initial_angle_rad, self.rise_rad, self.period_s)
+
+    def apply(self, params: SystemParams) -> SystemParams:
+        """The plant for this task: tip mass set, operating range checked."""
+        params = apply_overrides(params, {"arm.tip_mass_kg": float(self.tip_mass_kg)}).validate()
+        params.check_angle_range(self.initial_angle_rad, math.radians(self.final_angle_deg))
+        return params
+
+
+REFERENCE_CASE = ArmTask()  # the study's reference case: 20 deg rise, 2.2 kg, 0.5 s
+REFERENCE_CONDITION = (REFERENCE_CASE.rise_deg, REFERENCE_CASE.tip_mass_kg)  # (rise deg, tip mass kg)
+STUDY_PERIOD_S = REFERENCE_CASE.period_s
+
+# the study's parametric grid and sweeps
+PAPER_RISES_DEG = (20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
+PAPER_MASSES_KG = (1.0, 1.4, 1.8, 2.2)
+KTH_SWEEP = (1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4)
+QN_SWEEP_LPM = (4.0, 8.0, 16.0, 32.0, 63.0)
+# a finer grid over the same ranges (2.5 deg x 0.2 kg)
+FINE_RISES_DEG = tuple(float(v) for v in np.round(np.arange(20.0, 45.0 + 1e-9, 2.5), 6))
+FINE_MASSES_KG = tuple(float(v) for v in np.round(np.arange(1.0, 2.2 + 1e-9, 0.2), 6))
+# named grids: name -> (rises deg, tip masses kg)
+GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "reference": ((REFERENCE_CONDITION[0],), (REFERENCE_CONDITION[1],)),
+    "paper": (PAPER_RISES_DEG, PAPER_MASSES_KG),
+    "fine": (FINE_RISES_DEG, FINE_MASSES_KG),
+}
+# the training's periodic evaluation: the corners and the middle of the paper grid, the reference case first
+TRAINING_EVAL_CONDITIONS: tuple[tuple[float, float], ...] = (
+    (20.0, 2.2), (20.0, 1.0), (45.0, 2.2), (45.0, 1.0), (30.0, 1.8), (35.0, 1.4),
+)
+
+
+def condition_grid(
+    rises_deg=PAPER_RISES_DEG, masses_kg=PAPER_MASSES_KG, period_s: float = STUDY_PERIOD_S
+) -> list[ArmTask]:
+    """The study's parametric grid: every rise x tip mass, each ending at 0 deg."""
+    return [ArmTask(rise_deg=r, tip_mass_kg=m, period_s=period_s) for r in rises_deg for m in masses_kg]
