@@ -67,10 +67,5 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
-    """Write a matplotlib figure to ``path`` atomically (format from the suffix) and close it."""
-    import matplotlib.pyplot as plt
-
-    try:
-        return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
-    finally:
-        plt.close(fig)
+    """Write a matplotlib figure to ``path`` atomically (the format from the suffix)."""
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=dpi))

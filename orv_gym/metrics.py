@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 DIP_WINDOW_S = 0.15
+TAUT_PRESSURE_PA = 1.0e3  # a muscle above this pressure has de-slacked (the dwell ends)
 
 
 def _window(time: np.ndarray, t_end: float) -> np.ndarray:
@@ -71,3 +72,19 @@ def tracking_metrics(time, reference, angle, recruitment, work_j, energy_in_j, t
         "work_j": float(work_j),
         "energy_in_j": float(energy_in_j),
     }
+
+
+def dwell_s(time: np.ndarray, recruitment: np.ndarray, pressures: np.ndarray) -> float | None:
+    """Time from the first recruitment until the newly recruited muscle is taut (> 1 kPa); 0 if it already was.
+
+    None if nothing was recruited, or the recruited muscle never turned taut.
+    """
+    events = recruitment_events(time, recruitment)
+    if not events:
+        return None
+    i = events[0]
+    unit = int(recruitment[i]) - 1
+    if unit >= pressures.shape[1]:
+        return None
+    taut = np.nonzero(pressures[i:, unit] > TAUT_PRESSURE_PA)[0]
+    return None if taut.size == 0 else float(time[i + taut[0]] - time[i])

@@ -1,32 +1,47 @@
-"""Figures a reader of the study wants: tracking, pressures, spool, recruitment."""
+"""Figures: one simulation (tracking, pressures, spool, recruitment; the bench) and the evaluation's plots.
+
+:func:`plot_arm` / :func:`plot_bench` draw a :class:`~orv_gym.simulation.RunResult`;
+the ``plot_*`` functions below them draw evaluation rows and trajectories
+(:mod:`orv_gym.evaluation`), :func:`write_plots` the set ``evaluate --plots``
+writes. Figures are built with :class:`matplotlib.figure.Figure` and written
+to files (atomically, :func:`orv_gym.atomic_files.save_figure`), never shown:
+no pyplot state and no global backend selection, so importing this module
+changes nothing for an interactive session.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from . import VALVES
+from .atomic_files import save_figure
+from .evaluation.rows import is_reference_row, mean_of, policy_valve_pairs, select_rows
 
-from .simulation import RunResult  # noqa: E402
+if TYPE_CHECKING:
+    from .simulation import RunResult
 
 
-def _save(fig, path: str | Path) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)  # no half-written figure under the user's name
+def _figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kwargs: Any):
+    """(figure, axes) of a figure that is only ever written to a file (Agg canvas, no window)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
+
+
+# ---------------------------------------------------------------------------
+# one simulation
 
 
 def plot_arm(result: RunResult, path: str | Path, title: str = "", rated_stroke_m: float | None = None) -> None:
     tr = result.trajectory
     t = tr.time
-    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    fig, axes = _figure(4, 1, figsize=(8, 10), sharex=True)
     ax = axes[0]
     ax.plot(t, np.degrees(tr.reference), "k--", label="reference")
     ax.plot(t, np.degrees(tr.angle), "C0", label="arm")
@@ -57,13 +72,13 @@ def plot_arm(result: RunResult, path: str | Path, title: str = "", rated_stroke_
     ax.set_xlabel("time (s)")
     ax.legend(loc="lower right")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_bench(result: RunResult, path: str | Path) -> None:
     tr = result.trajectory
     t = tr.time
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig, axes = _figure(3, 1, figsize=(8, 8), sharex=True)
     ax = axes[0]
     ax.plot(t, tr.supply_pressure / 1e3, "k", label="source")
     for i in range(tr.muscle_pressures.shape[1]):
@@ -77,4 +92,186 @@ def plot_bench(result: RunResult, path: str | Path) -> None:
     axes[2].set_ylabel("load lift (mm)")
     axes[2].set_xlabel("time (s)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path, dpi=120)
+
+
+# ---------------------------------------------------------------------------
+# evaluation rows and trajectories
+
+
+def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str) -> None:
+    fig, axes = _figure(3, 1, figsize=(8, 8.5), sharex=True)
+    drawn_ref = False
+    for i, tr in enumerate(trajectories):
+        lab = f"{tr['policy']} {tr['valve'].upper()}"
+        if tr.get("experiment") == "qn_sweep":
+            lab += f" Q_N {tr['qn_lpm']:g} l/min"
+        if not drawn_ref:
+            axes[0].plot(tr["time"], np.degrees(tr["reference"]), "k--", lw=1.2, label="reference")
+            drawn_ref = True
+        axes[0].plot(tr["time"], np.degrees(tr["angle"]), color=f"C{i % 10}", lw=1.1, label=lab)
+        axes[1].plot(tr["time"], np.degrees(tr["reference"] - tr["angle"]), color=f"C{i % 10}", lw=1.1)
+        axes[2].step(tr["time"], tr["recruitment"] + 0.03 * i, where="post", color=f"C{i % 10}", lw=1.1)
+    axes[0].set_ylabel("angle (deg)")
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[0].set_title(title)
+    axes[1].set_ylabel("error ref - angle (deg)")
+    axes[1].axhline(0, color="0.6", lw=0.8)
+    axes[2].set_ylabel("recruitment state")
+    axes[2].set_xlabel("time (s)")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+
+
+def plot_iae_heatmaps(rows: Sequence[dict], path: str | Path) -> bool:
+    pairs = policy_valve_pairs(rows)
+    rises = sorted({r["dtheta_deg"] for r in rows})
+    masses = sorted({r["mass_kg"] for r in rows})
+    if len(rises) * len(masses) < 2:
+        return False
+    cols = min(len(pairs), 3)
+    nrows = math.ceil(len(pairs) / cols)
+    fig, axes = _figure(nrows, cols, figsize=(4.2 * cols, 3.6 * nrows), squeeze=False)
+    for ax in axes.flat[len(pairs):]:
+        ax.set_visible(False)
+    for ax, (p, v) in zip(axes.flat, pairs, strict=False):
+        grid = np.full((len(rises), len(masses)), np.nan)
+        for r in rows:
+            if r["policy"] == p and r["valve"] == v:
+                grid[rises.index(r["dtheta_deg"]), masses.index(r["mass_kg"])] = r["iae"]
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses], fontsize=7)
+        ax.set_yticks(range(len(rises)), [f"{d:g}" for d in rises], fontsize=7)
+        ax.set_xlabel("tip mass (kg)")
+        ax.set_ylabel("rise (deg)")
+        ax.set_title(f"IAE (rad s): {p} {v.upper()}", fontsize=9)
+        fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return True
+
+
+def plot_vs_kth(rows: Sequence[dict], path: str | Path) -> bool:
+    base = [r for r in rows if r["kind"] == "baseline"]
+    kths = sorted({r["kth"] for r in base})
+    if len(kths) < 2:
+        return False
+    fig, axes = _figure(1, 2, figsize=(10, 4))
+    for i, v in enumerate(v for v in VALVES if any(r["valve"] == v for r in base)):
+        mean_iae = [mean_of(r["iae"] for r in base if r["valve"] == v and r["kth"] == k) for k in kths]
+        mean_eff = [mean_of(r["efficiency"] for r in base if r["valve"] == v and r["kth"] == k) for k in kths]
+        axes[0].plot(kths, mean_iae, "o-", color=f"C{i}", label=f"{v.upper()} mean over grid")
+        axes[1].plot(kths, [np.nan if e is None else e for e in mean_eff], "o-", color=f"C{i}",
+                     label=f"{v.upper()} mean over grid")
+        ref = [next((r for r in base if r["valve"] == v and r["kth"] == k
+                     and is_reference_row(r)), None) for k in kths]
+        if all(r is not None for r in ref) and len({(r["dtheta_deg"], r["mass_kg"]) for r in base}) > 1:
+            axes[0].plot(kths, [r["iae"] for r in ref], "s--", color=f"C{i}", label=f"{v.upper()} reference case")
+            axes[1].plot(kths, [np.nan if r["efficiency"] is None else r["efficiency"] for r in ref], "s--",
+                         color=f"C{i}", label=f"{v.upper()} reference case")
+    axes[0].set_yscale("log")
+    axes[0].set_xlabel("k_th")
+    axes[0].set_ylabel("IAE (rad s)")
+    axes[1].set_xlabel("k_th")
+    axes[1].set_ylabel("efficiency")
+    for ax in axes:
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Baseline: IAE and efficiency against the priming threshold k_th")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return True
+
+
+def plot_efficiency_vs_iae(rows: Sequence[dict], path: str | Path) -> None:
+    fig, ax = _figure(figsize=(7, 5))
+    for i, (p, v) in enumerate(policy_valve_pairs(rows)):
+        sel = [r for r in rows if r["policy"] == p and r["valve"] == v and r["efficiency"] is not None]
+        if not sel:
+            continue
+        x = [r["iae"] for r in sel]
+        y = [r["efficiency"] for r in sel]
+        ax.scatter(x, y, s=12, alpha=0.45, color=f"C{i % 10}")
+        ax.scatter([np.mean(x)], [np.mean(y)], s=90, marker="*", color=f"C{i % 10}", edgecolor="k",
+                   label=f"{p} {v.upper()} (star: mean)")
+    ax.set_xscale("log")
+    ax.set_xlabel("IAE (rad s)")
+    ax.set_ylabel("efficiency")
+    ax.set_title("Efficiency against IAE (dots: conditions)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+
+
+def write_plots(rows: Sequence[dict], trajectories: Sequence[dict], folder: str | Path,
+                prefix: str = "") -> list[Path]:
+    folder = Path(folder)
+    written = []
+    if trajectories:
+        c = trajectories[0]["condition"]
+        what = "reference case" if c.is_reference else "condition"
+        p = folder / f"{prefix}trajectories.png"
+        plot_trajectories(trajectories, p, f"{what}: {c.label()} in {c.period_s:g} s")
+        written.append(p)
+    p = folder / f"{prefix}iae_heatmaps.png"
+    if plot_iae_heatmaps(rows, p):
+        written.append(p)
+    p = folder / f"{prefix}iae_efficiency_vs_kth.png"
+    if plot_vs_kth(rows, p):
+        written.append(p)
+    p = folder / f"{prefix}efficiency_vs_iae.png"
+    plot_efficiency_vs_iae(rows, p)
+    written.append(p)
+    return written
+
+
+def plot_efficiency_maps(rows: Sequence[dict], path: str | Path) -> bool:
+    """ORV and MVS efficiency over the grid and their difference (k_th = 1 baselines)."""
+    rises = sorted({r["dtheta_deg"] for r in rows})
+    masses = sorted({r["mass_kg"] for r in rows})
+    if len(rises) * len(masses) < 2:
+        return False
+    grids = {}
+    for v in VALVES:
+        g = np.full((len(rises), len(masses)), np.nan)
+        for r in select_rows(rows, valve=v):
+            if r["efficiency"] is not None:
+                g[rises.index(r["dtheta_deg"]), masses.index(r["mass_kg"])] = r["efficiency"]
+        grids[v] = g
+    fig, axes = _figure(1, 3, figsize=(13, 3.8))
+    for ax, (title, g, cmap) in zip(axes, (("ORV efficiency", grids["orv"], "viridis"),
+                                           ("MVS efficiency", grids["mvs"], "viridis"),
+                                           ("ORV - MVS", grids["orv"] - grids["mvs"], "coolwarm"))):
+        lim = np.nanmax(np.abs(g)) if cmap == "coolwarm" and np.isfinite(g).any() else None
+        im = ax.imshow(g, origin="lower", aspect="auto", cmap=cmap,
+                       vmin=-lim if lim else None, vmax=lim if lim else None)
+        ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses], fontsize=7)
+        ax.set_yticks(range(len(rises)), [f"{d:g}" for d in rises], fontsize=7)
+        ax.set_xlabel("tip mass (kg)")
+        ax.set_ylabel("rise (deg)")
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return True
+
+
+def plot_qn_sweep(trajectories: Sequence[dict], path: str | Path) -> None:
+    valves = [v for v in VALVES if any(t["valve"] == v for t in trajectories)]
+    fig, axes = _figure(2, len(valves), figsize=(6 * len(valves), 7), squeeze=False, sharex=True)
+    for j, v in enumerate(valves):
+        sel = sorted((t for t in trajectories if t["valve"] == v), key=lambda t: t["qn_lpm"])
+        for i, t in enumerate(sel):
+            if i == 0:
+                axes[0, j].plot(t["time"], np.degrees(t["reference"]), "k--", lw=1.2, label="reference")
+            axes[0, j].plot(t["time"], np.degrees(t["angle"]), color=f"C{i}", lw=1.1, label=f"Q_N {t['qn_lpm']:g} l/min")
+            if t["muscle_pressures"].shape[1] > 1:
+                axes[1, j].plot(t["time"], t["muscle_pressures"][:, 1] / 1e3, color=f"C{i}", lw=1.1)
+        axes[0, j].set_title(f"{v.upper()}: reference case, Q_N sweep (k_th = 1)", fontsize=9)
+        axes[0, j].set_ylabel("angle (deg)")
+        axes[0, j].legend(fontsize=7, loc="lower right")
+        axes[1, j].set_ylabel("muscle 2 pressure (kPa)")
+        axes[1, j].set_xlabel("time (s)")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)

@@ -1,6 +1,6 @@
-"""The command line ``python -m orv_gym.simulate``: options, outputs and errors.
+"""The command line ``orv-simulate`` (``python -m orv_gym.cli.simulate``): options, outputs and errors.
 
-Runs :func:`orv_gym.simulate.main` in-process (fast: the compiled model is
+Runs :func:`orv_gym.cli.simulate.main` in-process (fast: the compiled model is
 loaded once) except one subprocess test that proves the module entry point.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orv_gym import simulate as cli
+from orv_gym.cli import simulate as cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -267,7 +267,7 @@ def test_plot_errors_come_before_simulating(capsys, tmp_path, monkeypatch):
 
 def test_module_entry_point_subprocess():
     proc = subprocess.run(
-        [sys.executable, "-m", "orv_gym.simulate", "--json"],
+        [sys.executable, "-m", "orv_gym.cli.simulate", "--json"],
         cwd=REPO, capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr

@@ -29,8 +29,8 @@ from orv_gym.model.initial import initial_state
 from orv_gym.model.muscle import (
     active_area,
     active_area_slope,
-    free_contraction,
     fluid_volume_at_pressure,
+    free_contraction,
     pressure,
     volume,
 )

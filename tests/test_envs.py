@@ -125,7 +125,7 @@ def baseline_policy_fn(env):
     return act
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def reference_iae(valve: str) -> float:
     return simulate_arm(preset("default", valve_type=valve)).metrics["iae"]
 

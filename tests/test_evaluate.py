@@ -1,7 +1,7 @@
-"""evaluate.py and orv_gym.evaluation: outputs, agreement with the simulator, policy loading and errors.
+"""orv-evaluate and orv_gym.evaluation: outputs, agreement with the simulator, policy loading and errors.
 
-Runs :func:`evaluate.main` in-process on tiny grids; one subprocess call of
-``python -m orv_gym.simulate --json`` proves the numbers match the simulator's
+Runs :func:`orv_gym.cli.evaluate.main` in-process on tiny grids; one subprocess call of
+``python -m orv_gym.cli.simulate --json`` proves the numbers match the simulator's
 command line.
 """
 
@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+from orv_gym import ENV_IDS, evaluation
+from orv_gym.cli import evaluate
+from orv_gym.params import ControllerParams, preset
+from orv_gym.simulation import simulate_arm
+from orv_gym.tasks import ArmTask
 
-import evaluate  # noqa: E402
-from orv_gym import evaluation as E  # noqa: E402
-from orv_gym.params import ControllerParams, preset  # noqa: E402
-from orv_gym.simulation import ArmTask, simulate_arm  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 REQUIRED_COLUMNS = {"policy", "valve", "kth", "dtheta_deg", "mass_kg", "iae", "efficiency", "dip_deg",
                     "recruit_angle_deg", "max_abs_error_deg"}
@@ -72,7 +72,7 @@ def test_baseline_numbers_equal_simulate_arm(reference_run):
 
 
 def test_baseline_numbers_equal_the_simulate_command_line(reference_run):
-    proc = subprocess.run([sys.executable, "-m", "orv_gym.simulate", "--json"], cwd=REPO, capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "orv_gym.cli.simulate", "--json"], cwd=REPO, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     sim = json.loads(proc.stdout)
@@ -84,18 +84,18 @@ def test_baseline_numbers_equal_the_simulate_command_line(reference_run):
     assert num(orv["recruit_angle_deg"]) == pytest.approx(sim["recruit_angles_deg"][0], rel=1e-5, abs=1e-5)
 
 
-def _episode(valve: str, mode: str, condition: E.Condition, kth: float = 1.0) -> dict:
-    env = E._make_env(E.VALVE_ENV_IDS[valve], {"action_mode": mode, "kth": kth}, [condition])
+def _episode(valve: str, mode: str, condition: evaluation.Condition, kth: float = 1.0) -> dict:
+    env = evaluation.make_env(ENV_IDS[valve], {"action_mode": mode, "kth": kth}, [condition])
     if mode == "direct":
-        act = E.make_actor(E.baseline_spec(1.0), env)
+        act = evaluation.make_actor(evaluation.baseline_spec(1.0), env)
     else:
         zero = np.zeros(env.action_space.shape, dtype=np.float32)
         act = lambda obs, first: zero  # noqa: E731 - the baseline runs inside the env
-    return E.episode_metrics(E.rollout(env, act, condition, seed=0))
+    return evaluation.episode_metrics(evaluation.rollout(env, act, condition, seed=0))
 
 
 @pytest.mark.parametrize("valve", ["orv", "mvs"])
-@pytest.mark.parametrize("condition", [E.Condition(20.0, 2.2), E.Condition(45.0, 1.8)])
+@pytest.mark.parametrize("condition", [evaluation.Condition(20.0, 2.2), evaluation.Condition(45.0, 1.8)])
 def test_direct_baseline_policy_equals_residual_zero_actions(valve, condition):
     """k_th = 1: BaselinePolicy (direct mode) and the env's own baseline (residual, zero action) agree.
 
@@ -118,7 +118,7 @@ def test_direct_baseline_policy_equals_residual_zero_actions(valve, condition):
 
 
 def test_priming_baseline_equals_simulate_arm():
-    c = E.Condition(20.0, 2.2)
+    c = evaluation.Condition(20.0, 2.2)
     for valve in ("orv", "mvs"):
         got = _episode(valve, "residual", c, kth=0.95)
         m = simulate_arm(preset("default", valve_type=valve), ArmTask(20.0, 2.2), ControllerParams(kth=0.95)).metrics
@@ -141,7 +141,7 @@ def test_two_by_one_grid_with_kth_list_and_plots(tmp_path):
     for heading in ("## Averaged over the conditions", "## Baseline by k_th", "## Per condition"):
         assert heading in summary
     assert "| 25 | 2.2 |" in summary and "| 0.9 |" in summary
-    ratios = {a["policy"] + a["valve"]: a["iae_ratio"] for a in E.averaged(
+    ratios = {a["policy"] + a["valve"]: a["iae_ratio"] for a in evaluation.averaged(
         [{**r, "iae": float(r["iae"]), "kth": float(r["kth"]), "dtheta_deg": float(r["dtheta_deg"]),
           "mass_kg": float(r["mass_kg"]), "efficiency": num(r["efficiency"])} for r in rows])}
     assert ratios["baselineorv"] == pytest.approx(1.0) and ratios["baselinemvs"] == pytest.approx(1.0)
@@ -233,10 +233,10 @@ def test_learned_model_is_evaluated_with_the_same_rollout(tmp_path):
     assert "| run | ORV |" in summary and "skipped MVS" in summary
 
     # the same numbers from an in-process roll-out with the normalized observations
-    spec = E.parse_policy(str(run))
+    spec = evaluation.parse_policy(str(run))
     assert spec.vecnormalize_path == str(run / "vecnormalize.pkl")
-    job = E.Job(spec, "orv", (E.Condition(20.0, 2.2),))
-    again = E.run_job(job).rows[0]
+    job = evaluation.Job(spec, "orv", (evaluation.Condition(20.0, 2.2),))
+    again = evaluation.run_job(job).rows[0]
     assert again["iae"] == pytest.approx(float(learned["iae"]), rel=1e-12)
 
 

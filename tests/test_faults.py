@@ -85,7 +85,7 @@ def iae(steps) -> float:
     return float(sum(s[4]["step_iae_rad_s"] for s in steps))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def nominal(env_id: str, mass: float):
     """(obs0, info0, steps) of the no-fault reference episode (computed once per condition)."""
     env = make(env_id, None, mass)

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time
 import warnings
 from dataclasses import fields
@@ -457,10 +456,7 @@ def test_threshold_mode_refuses_bad_actions_too():
 
 @pytest.fixture(scope="module")
 def clis():
-    sys.path.insert(0, str(REPO))
-    import evaluate
-    import train
-    from orv_gym import simulate
+    from orv_gym.cli import evaluate, simulate, train
 
     return {"simulate": simulate.main, "train": train.main, "evaluate": evaluate.main}
 

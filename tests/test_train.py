@@ -1,4 +1,4 @@
-"""train.py: smoke training for each algorithm, resume, atomic saves, clear errors."""
+"""orv-train (orv_gym.cli.train, orv_gym.training): smoke training per algorithm, resume, atomic saves, errors."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import zipfile
 
 import pytest
 
-import train
-from orv_gym import training as T
+from orv_gym import training
+from orv_gym.atomic_files import atomic_save
+from orv_gym.cli import train
 
 TINY = """
 default:
@@ -103,10 +104,11 @@ def test_resume_without_a_checkpoint_is_refused(tmp_path, capsys):
 
 
 def test_env_kwargs_parsing():
-    assert T.parse_env_kwargs('{"units": 3}') == {"units": 3}
-    assert T.parse_env_kwargs("units=3,action_mode=direct,kth=0.9") == {"units": 3, "action_mode": "direct", "kth": 0.9}
-    with pytest.raises(T.TrainingError, match="key=value"):
-        T.parse_env_kwargs("units")
+    assert training.parse_env_kwargs('{"units": 3}') == {"units": 3}
+    parsed = training.parse_env_kwargs("units=3,action_mode=direct,kth=0.9")
+    assert parsed == {"units": 3, "action_mode": "direct", "kth": 0.9}
+    with pytest.raises(training.TrainingError, match="key=value"):
+        training.parse_env_kwargs("units")
 
 
 def test_atomic_save_leaves_the_old_file_when_the_save_fails(tmp_path):
@@ -119,6 +121,6 @@ def test_atomic_save_leaves_the_old_file_when_the_save_fails(tmp_path):
         raise RuntimeError("disk full")
 
     with pytest.raises(RuntimeError):
-        T.atomic_save(failing, target)
+        atomic_save(target, failing)
     assert target.read_bytes() == b"old"
     assert list(tmp_path.iterdir()) == [target]

@@ -1,4 +1,4 @@
-# Defaults for train.py, by env id (or "default") and algorithm. Each entry may
+# Defaults for training (train.py, orv-train), by env id (or "default") and algorithm. Each entry may
 # set env_kwargs, n_timesteps, n_envs, policy, normalize and any argument of the
 # algorithm's constructor (an unknown one is refused by name).
 #

@@ -1,9 +1,9 @@
 """Command line: run one arm or bench simulation and print its metrics.
 
-    python -m orv_gym.simulate                       # the study's reference case, ORV
-    python -m orv_gym.simulate --valve mvs --json    # one JSON object on stdout
-    python -m orv_gym.simulate --dtheta 35 --mass 1.4 --kth 0.8 --plot run.png
-    python -m orv_gym.simulate --scenario bench --json
+    orv-simulate                       # the study's reference case, ORV
+    orv-simulate --valve mvs --json    # one JSON object on stdout
+    orv-simulate --dtheta 35 --mass 1.4 --kth 0.8 --plot run.png
+    orv-simulate --scenario bench --json
 
 Bad input (a non-finite or non-positive number, ``--kth`` outside (0, 1],
 ``--units`` outside 2..16, an unknown preset, an arm option given to the bench,
@@ -22,16 +22,19 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from .params import LPM, PRESETS, ControllerParams, ParameterError, SolverParams, preset
-from .simulation import SOLVERS, ArmTask, RunResult, simulate_arm, simulate_bench
+from .. import VALVES
+from ..params import LPM, PRESETS, ControllerParams, ParameterError, SolverParams, preset
+from ..simulation import SOLVERS, RunResult, simulate_arm, simulate_bench
+from ..tasks import ArmTask
+from ..text import fmt, one_line
 
 SCENARIOS = ("arm", "bench")
-VALVES = ("orv", "mvs")
 MAX_UNITS = 16
 MAX_PERIOD_S = 600.0  # every control instant is stored: keep the arrays a sane size
 MIN_CONTROL_STEPS = 10  # a shorter rise is not a trajectory on the control grid
@@ -101,7 +104,7 @@ def _units(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m orv_gym.simulate",
+        prog="orv-simulate",
         description="Simulate the hydraulic artificial-muscle arm (or the bench experiment) and report the "
         "study's metrics.",
     )
@@ -172,10 +175,6 @@ def _check_plot_path(parser: argparse.ArgumentParser, text: str) -> Path:
     return path
 
 
-def _one_line(message: object) -> str:
-    return " ".join(str(message).split())
-
-
 def _given_settings(args: argparse.Namespace) -> str:
     """The arm options given on the command line, as typed (numbers in %g)."""
     parts = []
@@ -184,12 +183,6 @@ def _given_settings(args: argparse.Namespace) -> str:
         if value is not None:
             parts.append(f"--{opt} {value:g}" if isinstance(value, float) else f"--{opt} {value}")
     return " ".join(parts)
-
-
-def _fmt(value: Any, spec: str, unit: str = "") -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    return f"{value:{spec}}{(' ' + unit) if unit else ''}"
 
 
 # ---------------------------------------------------------------------------
@@ -218,7 +211,7 @@ def _run_arm(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple
         result = simulate_arm(params, task, controller, solver=args.solver)
     except ParameterError as exc:
         settings = _given_settings(args) or "defaults"
-        parser.error(f"the model refused these settings ({settings}, --preset {name}): {_one_line(exc)}")
+        parser.error(f"the model refused these settings ({settings}, --preset {name}): {one_line(exc)}")
     m = result.metrics
     summary = {
         "scenario": "arm",
@@ -258,7 +251,7 @@ def _run_bench(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tup
         result = simulate_bench(params, solver=args.solver)
     except ParameterError as exc:
         parser.error(f"the model refused these settings (--preset {name!r} with --scenario bench): "
-                     f"{_one_line(exc)}")
+                     f"{one_line(exc)}")
     tr = result.trajectory
     idx = sample_indices(len(tr.time))
     summary = {
@@ -299,20 +292,20 @@ def _human(summary: dict) -> str:
     if s["scenario"] == "arm":
         angles = ", ".join(f"{a:.2f}" for a in s["recruit_angles_deg"])
         lines += [
-            f"IAE          {_fmt(s['iae'], '.5g', 'rad s')}",
-            f"efficiency   {_fmt(s['efficiency'], '.3f')}",
+            f"IAE          {fmt(s['iae'], '.5g', 'rad s')}",
+            f"efficiency   {fmt(s['efficiency'], '.3f')}",
             f"recruitment  {angles + ' deg' if angles else 'none'}",
-            f"dip          {_fmt(s['dip_deg'], '.3f', 'deg')}",
-            f"max |error|  {_fmt(s['max_abs_error_deg'], '.3f', 'deg')}",
-            f"final error  {_fmt(s['final_error_deg'], '.3f', 'deg')}",
+            f"dip          {fmt(s['dip_deg'], '.3f', 'deg')}",
+            f"max |error|  {fmt(s['max_abs_error_deg'], '.3f', 'deg')}",
+            f"final error  {fmt(s['final_error_deg'], '.3f', 'deg')}",
         ]
     else:
         first = s.get("first_pressurized_s") or []
         final = s.get("final_pressures_kpa") or []
-        lines.append(f"source min   {_fmt(s.get('supply_min_kpa'), '.1f', 'kPa')}")
+        lines.append(f"source min   {fmt(s.get('supply_min_kpa'), '.1f', 'kPa')}")
         for i, t in enumerate(first):
-            when = _fmt(t, ".3f", "s") if t is not None else "never"
-            end = _fmt(final[i] if i < len(final) else None, ".1f", "kPa")
+            when = fmt(t, ".3f", "s") if t is not None else "never"
+            end = fmt(final[i] if i < len(final) else None, ".1f", "kPa")
             lines.append(f"muscle {i + 1}     pressurized at {when}, final {end}")
     lines += [
         f"status       {s['status']}",
@@ -337,7 +330,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             result, summary, params = _run_arm(parser, args)
         if plot_path is not None:
-            from .plotting import plot_arm, plot_bench  # matplotlib only when asked for
+            from ..plotting import plot_arm, plot_bench  # matplotlib only when asked for
 
             try:
                 if args.scenario == "bench":
@@ -345,7 +338,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 else:
                     plot_arm(result, plot_path, rated_stroke_m=params.valve.rated_stroke_m)
             except OSError as exc:
-                parser.error(f"--plot: cannot write {str(plot_path)!r}: {_one_line(exc)}")
+                parser.error(f"--plot: cannot write {str(plot_path)!r}: {one_line(exc)}")
             summary["plot"] = str(plot_path)
     summary["total_wall_time_s"] = time.perf_counter() - started
     if summary["status"] != "ok":

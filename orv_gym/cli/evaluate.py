@@ -1,0 +1,231 @@
+"""Command line ``orv-evaluate`` / ``python evaluate.py``: the baseline and trained policies over the condition grid.
+
+    orv-evaluate                                    # baselines ORV + MVS (k_th = 1), paper grid
+    orv-evaluate --policies baseline,runs/orv_sac_s0 --plots
+    orv-evaluate --grid reference --kth 1,0.9,0.8 --valves mvs
+    orv-evaluate --dtheta 20 30 --mass 2.2 --out /tmp/eval
+    orv-evaluate --study paper                      # the study's parametric studies -> docs/reproduction.md
+
+Every policy goes through the same environment roll-out and the same metric
+code (orv_gym.evaluation). Outputs in --out: results.csv (one row per
+policy x valve x condition), summary.md and, with --plots, PNG figures.
+Every policy and path is checked (models loaded) before anything is written;
+a bad one is a one-line `error:` on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from .. import evaluation
+from ..atomic_files import atomic_write_text
+from ..envs.faults import NAMED_SCENARIOS
+from ..params import LPM
+from ..plotting import write_plots
+from ..tasks import KTH_SWEEP, QN_SWEEP_LPM
+
+
+def _number_list(text: str) -> list[float]:
+    values = []
+    for part in text.replace(",", " ").split():
+        try:
+            v = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected numbers, got {part!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be finite and > 0, got {part!r}")
+        values.append(v)
+    return values
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policies", default="baseline",
+                   help="comma list: baseline, baseline:kth=K, run folders or model .zip files (default baseline); "
+                        "the k_th = 1 baseline is always added as the reference of the ratios")
+    p.add_argument("--valves", default="orv,mvs", help="comma list of orv, mvs (default both)")
+    p.add_argument("--grid", choices=sorted(evaluation.GRIDS), default="paper",
+                   help="reference: 20 deg / 2.2 kg; paper: 6 rises x 4 masses (default); fine: 11 x 7")
+    p.add_argument("--dtheta", type=_number_list, nargs="+", metavar="DEG", help="rises (replace the grid's)")
+    p.add_argument("--mass", type=_number_list, nargs="+", metavar="KG", help="tip masses (replace the grid's)")
+    p.add_argument("--kth", type=_number_list, nargs="+", metavar="K",
+                   help="k_th values for the baseline (each in (0, 1]); with --study paper default: the study's sweep")
+    p.add_argument("--episodes", type=_positive_int, default=1, help="episodes per condition, averaged (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset (default 0)")
+    p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                   help=f"processes (default: every core, {os.cpu_count()})")
+    p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.add_argument("--plots", action="store_true", help="also write PNG figures into --out")
+    p.add_argument("--keep-randomization", action="store_true",
+                   help="keep a run's obs_noise / randomize env kwargs (default: removed, nominal plant for all)")
+    p.add_argument("--faults", default=None,
+                   help="comma list of fault scenarios (orv_gym.envs.faults.NAMED_SCENARIOS, e.g. "
+                        "burst_unit1,burst_unit1_noskip) to run every policy on as well; 'skip' variants let the "
+                        "MVS baseline take the failed unit out of its order, the ORV cannot")
+    p.add_argument("--study", choices=["paper"], help="paper: the study's parametric studies with the baseline")
+    p.add_argument("--docs", default="docs",
+                   help="with --study: folder for reproduction.md and figures/ (default docs)")
+    p.add_argument("--no-progress", action="store_true", help="no progress counter on stderr")
+    return p
+
+
+def _flat(lists):
+    return [v for part in (lists or []) for v in part] or None
+
+
+def _check_out(parser: argparse.ArgumentParser, out: Path, what: str = "--out") -> None:
+    if out.exists() and not out.is_dir():
+        parser.error(f"{what} {str(out)!r} exists and is not a directory")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        parser.error(f"{what} {str(out)!r}: {str(probe)!r} is not writable")
+
+
+def resolve_policies(parser, args, conditions, valves, study: bool):
+    """Parse and check every policy (models loaded once) before anything runs or is written."""
+    try:
+        specs = [evaluation.parse_policy(t) for t in args.policies.split(",") if t.strip()]
+    except evaluation.EvaluationError as exc:
+        parser.error(str(exc))
+    kths = _flat(args.kth)
+    if study and kths is None:
+        kths = list(KTH_SWEEP)
+    notes = []
+    if study and any(s.kind != "baseline" for s in specs):
+        parser.error("--study paper runs the baseline controller only; give no trained models with it")
+    baselines = [s for s in specs if s.kind == "baseline"]
+    learned = [s for s in specs if s.kind == "learned"]
+    kth_values = set()
+    for s in baselines:
+        if s.kth == 1.0 and kths:
+            kth_values.update(kths)  # plain `baseline` expands to every --kth value
+        else:
+            kth_values.add(s.kth)
+    if 1.0 not in kth_values:
+        notes.append("added the k_th = 1 baseline: it is the reference of the IAE ratios")
+    kth_values.add(1.0)
+    try:
+        baselines = [evaluation.baseline_spec(k) for k in sorted(kth_values, reverse=True)]
+    except evaluation.EvaluationError as exc:
+        parser.error(f"--kth: {exc}")
+    specs = evaluation.unique_labels(baselines + learned)
+    checked = []
+    for s in specs:
+        try:
+            use = evaluation.check_policy(s, valves, conditions, args.keep_randomization)
+        except evaluation.EvaluationError as exc:
+            parser.error(str(exc))
+        skipped = [v for v in valves if v not in use]
+        if skipped:
+            notes.append(f"{s.label} ({s.env_id}) evaluated on {', '.join(use) or 'no requested valve'} only; "
+                         f"skipped {', '.join(v.upper() for v in skipped)}")
+        if use:
+            checked.append((s, use))
+    return checked, notes
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    command = "python evaluate.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+
+    # 1. resolve everything: any error here exits 2 and nothing has been written
+    valves = [v.strip().lower() for v in args.valves.split(",") if v.strip()]
+    bad = [v for v in valves if v not in evaluation.VALVES]
+    if bad or not valves:
+        parser.error(f"--valves: expected a comma list of {', '.join(evaluation.VALVES)}, got {args.valves!r}")
+    valves = list(dict.fromkeys(valves))
+    try:
+        conditions = evaluation.make_grid(args.grid, _flat(args.dtheta), _flat(args.mass))
+    except evaluation.EvaluationError as exc:
+        parser.error(str(exc))
+    out = Path(args.out)
+    _check_out(parser, out)
+    study = args.study == "paper"
+    if study:
+        _check_out(parser, Path(args.docs), "--docs")
+    fault_names = [f.strip() for f in (args.faults or "").split(",") if f.strip()]
+    unknown = [f for f in fault_names if f not in NAMED_SCENARIOS]
+    if unknown:
+        parser.error(f"--faults: unknown scenario(s) {unknown}; known: {sorted(NAMED_SCENARIOS)}")
+    specs, notes = resolve_policies(parser, args, conditions, valves, study)
+    if not specs:
+        parser.error("no policy to evaluate on the requested valves")
+    show = not args.no_progress
+
+    # 2. run
+    traj_for = [evaluation.trajectory_condition(conditions)]
+    jobs = evaluation.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                       keep_randomization=args.keep_randomization, trajectories_for=traj_for)
+    for name in fault_names:
+        jobs += evaluation.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
+                            keep_randomization=args.keep_randomization, experiment=f"faults:{name}",
+                            env_extra={"faults": name})
+    extra = []
+    if study:
+        ref = evaluation.Condition(*evaluation.REFERENCE_CONDITION)
+        base = evaluation.baseline_spec(1.0)
+        for q in QN_SWEEP_LPM:
+            jobs += evaluation.make_jobs([(base, valves)], [ref], episodes=args.episodes, seed=args.seed, workers=1,
+                                experiment="qn_sweep", env_extra={"overrides": {"valve.nominal_flow_m3_s": q * LPM}},
+                                trajectories_for=[ref])
+        if "orv" in valves:
+            extra.append((evaluation.run_bench, ()))
+    results, extra_results = evaluation.run_jobs(jobs, workers=args.workers, progress=show, extra=extra)
+    rows = [r for res in results for r in res.rows]
+    trajectories = [t for res in results for t in res.trajectories]
+    grid_rows = [r for r in rows if r["experiment"] == "grid"]
+    grid_traj = [t for t in trajectories if t["experiment"] == "grid"]
+    run_s = time.perf_counter() - started
+
+    # 3. write (atomic, each file complete or absent)
+    figures = write_plots(grid_rows, grid_traj, out) if args.plots else []
+    atomic_write_text(out / "results.csv", evaluation.csv_text(rows))
+    summary = evaluation.summary_markdown(grid_rows, notes, command=command, figures=figures)
+    if fault_names:
+        summary += evaluation.faults_section(rows, fault_names)
+    atomic_write_text(out / "summary.md", summary)
+    written = [out / "results.csv", out / "summary.md", *figures]
+    if study:
+        bench = extra_results[0] if extra_results else None
+        doc = evaluation.write_study(rows, trajectories, bench, Path(args.docs), conditions, valves, command,
+                            wall_s=time.perf_counter() - started)
+        written += doc
+    total_s = time.perf_counter() - started
+
+    print(evaluation.averaged_table(grid_rows))
+    for name in fault_names:
+        print(f"\nfaults: {name}")
+        print(evaluation.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]))
+    for n in notes:
+        print(f"note: {n}")
+    print(f"\n{len(rows)} rows from {sum(j.episodes * len(j.conditions) for j in jobs)} episodes "
+          f"on {args.workers} worker(s): simulated in {run_s:.1f} s, {total_s:.1f} s in all")
+    for w in written:
+        print(f"wrote {w}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,59 @@
+"""Command line ``orv-train`` / ``python train.py``: train a Stable-Baselines3 agent on ORVArm-v0 / MVSArm-v0.
+
+    orv-train --env orv_gym/ORVArm-v0 --algo sac --timesteps 200000 --seed 0 --out runs/orv_sac
+    orv-train --resume runs/orv_sac            # continue from the last checkpoint
+    tensorboard --logdir runs/orv_sac/tb
+
+Defaults per env id and algorithm ship with the package (orv_gym/hyperparams.yml,
+env kwargs included: the shipped defaults train a residual policy on top of the
+study's controller at a 5 ms agent period). The run folder gets the resolved
+config and library versions first, then TensorBoard logs, evaluations, atomic
+checkpoints (model, VecNormalize statistics, replay buffer) and the final and
+best models; see orv_gym.training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ..training import TrainingError, resume, train
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="orv_gym/ORVArm-v0", help="env id (default: %(default)s)")
+    p.add_argument("--algo", default="sac", help="ppo, sac, td3, ... (sb3-contrib's when installed)")
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: from the hyperparameters)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
+    p.add_argument("--vec-env", choices=("dummy", "subproc", "batched"), default="dummy",
+                   help="dummy / subproc (SB3) or batched (all envs in one compiled call)")
+    p.add_argument("--env-kwargs", default=None,
+                   help="JSON object or k=v,k=v, merged over the hyperparameters' env_kwargs")
+    p.add_argument("--hyperparams", default=None, help="YAML file (default: the shipped orv_gym/hyperparams.yml)")
+    p.add_argument("--eval-freq", type=int, default=10000, help="env steps between evaluations (0: none)")
+    p.add_argument("--save-freq", type=int, default=20000, help="env steps between checkpoints (0: none)")
+    p.add_argument("--resume", default=None, help="run folder (or its checkpoints/model_N.zip) to continue")
+    p.add_argument("--out", default=None, help="run folder (default: runs/<env>_<algo>_<seed>)")
+    p.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return resume(args) if args.resume else train(args)
+    except TrainingError as exc:
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

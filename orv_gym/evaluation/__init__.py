@@ -1,0 +1,45 @@
+"""Evaluation of policies (the study's baseline and trained SB3 models) over the condition grid.
+
+Every policy - the baseline controller and any trained model - is scored by
+the same roll-out through the Gymnasium environments and the same metric
+code; ``evaluate.py`` / ``orv-evaluate`` (:mod:`orv_gym.cli.evaluate`) is the
+command line on top. Modules, lowest first:
+
+* :mod:`.conditions` - the task conditions and named grids, :class:`EvaluationError`
+* :mod:`.rows` - helpers over result rows, the CSV columns
+* :mod:`.policies` - policy specs, loading trained models, actors (obs -> action)
+* :mod:`.rollout` - one episode and its metrics
+* :mod:`.jobs` - (policy, valve, conditions) jobs on a process pool
+* :mod:`.tables` - Markdown and CSV text of the rows
+* :mod:`.study` / :mod:`.discussion` - the study's parametric studies, docs/reproduction.md
+
+Figures are in :mod:`orv_gym.plotting`. Nothing here writes a file except
+:func:`~.study.write_study`, atomically (:mod:`orv_gym.atomic_files`).
+"""
+
+from .. import VALVES
+from ..tasks import GRIDS, REFERENCE_CONDITION
+from .conditions import Condition, EvaluationError, make_grid, trajectory_condition
+from .jobs import Job, JobResult, make_jobs, run_job, run_jobs
+from .policies import (
+    PolicySpec,
+    baseline_spec,
+    check_policy,
+    evaluation_env_kwargs,
+    make_actor,
+    make_env,
+    parse_policy,
+    unique_labels,
+)
+from .rollout import Episode, average_metrics, episode_metrics, rollout
+from .rows import CSV_COLUMNS
+from .study import run_bench, study_report, write_study
+from .tables import averaged, averaged_table, csv_text, faults_section, kth_table, per_condition_table, summary_markdown
+
+__all__ = [
+    "CSV_COLUMNS", "GRIDS", "REFERENCE_CONDITION", "VALVES", "Condition", "Episode", "EvaluationError", "Job",
+    "JobResult", "PolicySpec", "average_metrics", "averaged", "averaged_table", "baseline_spec", "check_policy",
+    "csv_text", "episode_metrics", "evaluation_env_kwargs", "faults_section", "kth_table", "make_actor", "make_env",
+    "make_grid", "make_jobs", "parse_policy", "per_condition_table", "rollout", "run_bench", "run_job", "run_jobs",
+    "study_report", "summary_markdown", "trajectory_condition", "unique_labels", "write_study",
+]

@@ -1,0 +1,59 @@
+"""The evaluation's task conditions: :class:`Condition`, the named grids (from :mod:`orv_gym.tasks`), errors."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ..tasks import GRIDS, REFERENCE_CONDITION, STUDY_PERIOD_S
+
+
+class EvaluationError(ValueError):
+    """A policy, path or setting that cannot be evaluated; the message names it."""
+
+
+@dataclass(frozen=True, order=True)
+class Condition:
+    """One task condition of the evaluation: rise (deg), tip mass (kg), period (s)."""
+
+    dtheta_deg: float
+    mass_kg: float
+    period_s: float = STUDY_PERIOD_S
+
+    @property
+    def is_reference(self) -> bool:
+        return (abs(self.dtheta_deg - REFERENCE_CONDITION[0]) < 1e-9
+                and abs(self.mass_kg - REFERENCE_CONDITION[1]) < 1e-9
+                and abs(self.period_s - STUDY_PERIOD_S) < 1e-9)
+
+    def label(self) -> str:
+        return f"{self.dtheta_deg:g} deg / {self.mass_kg:g} kg"
+
+
+def make_grid(
+    grid: str = "paper",
+    dtheta_deg: Sequence[float] | None = None,
+    mass_kg: Sequence[float] | None = None,
+    period_s: float = STUDY_PERIOD_S,
+) -> list[Condition]:
+    """A named grid (``reference``, ``paper``, ``fine``), with either axis replaced by an explicit list."""
+    if grid not in GRIDS:
+        raise EvaluationError(f"unknown grid {grid!r}; choose one of {sorted(GRIDS)}")
+    rises, masses = GRIDS[grid]
+    rises = tuple(dtheta_deg) if dtheta_deg else rises
+    masses = tuple(mass_kg) if mass_kg else masses
+    for name, values in (("dtheta_deg", rises), ("mass_kg", masses), ("period_s", (period_s,))):
+        for v in values:
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise EvaluationError(f"{name} values must be finite numbers > 0, got {v!r}")
+    seen: dict[Condition, None] = {}
+    for r in rises:
+        for m in masses:
+            seen.setdefault(Condition(float(r), float(m), float(period_s)), None)
+    return list(seen)
+
+
+def trajectory_condition(conditions: Sequence[Condition]) -> Condition:
+    """The reference case if it is on the grid, else the grid's first condition."""
+    return next((c for c in conditions if c.is_reference), conditions[0])

@@ -1,0 +1,321 @@
+"""Policies to evaluate: specs from the command line, loading trained models, and actors (obs -> action).
+
+Policy specs (:func:`parse_policy`):
+
+* ``baseline`` / ``baseline:kth=0.8``: the study's controller. The env runs
+  it itself (``action_mode="residual"``, ``kth=...``) and the policy sends
+  zero actions, which reproduces ``orv-simulate`` exactly.
+  :class:`orv_gym.baseline_policy.BaselinePolicy` acting through
+  ``action_mode="direct"`` (the SB3 ``predict`` path) gives the same numbers
+  to the float32 rounding of the observation it reads (tested).
+* a run folder written by the training (``config.json`` with ``algo``,
+  ``env_id``, ``env_kwargs``; ``best_model.zip`` and/or ``model.zip``;
+  optionally ``vecnormalize.pkl`` / ``best_vecnormalize.pkl``), or a ``.zip``
+  model file inside such a folder. It is evaluated on the valve of its
+  ``env_id`` only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import ENV_IDS
+from ..algorithms import UnknownAlgorithmError, algorithm_class
+from ..text import one_line
+from .conditions import Condition, EvaluationError
+
+MODEL_FILES = ("best_model.zip", "model.zip")  # preferred first
+# env kwargs that the evaluation sets itself (the condition) or that make no sense here
+FORCED_ENV_KWARGS = ("dtheta_deg", "mass_kg", "period_s", "render_mode")
+RANDOMIZATION_ENV_KWARGS = ("obs_noise", "randomize")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What a worker needs to rebuild a policy (picklable: no model objects)."""
+
+    label: str
+    kind: str  # "baseline" | "learned"
+    kth: float = 1.0
+    model_path: str | None = None
+    algo: str | None = None
+    env_id: str | None = None  # learned: the run's env id
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    vecnormalize_path: str | None = None
+    source: str = "baseline"
+
+    def valves(self, requested: Sequence[str]) -> list[str]:
+        if self.kind == "baseline":
+            return list(requested)
+        return [v for v in requested if ENV_IDS[v] == canonical_env_id(self.env_id)]
+
+    def env_setup(self, valve: str) -> tuple[str, dict[str, Any]]:
+        """(env id, env kwargs) of this policy on ``valve``, before the condition is set."""
+        if self.kind == "baseline":
+            # the baseline runs inside the env (residual mode, zero action): in
+            # float64 on the same control grid, so it reproduces
+            # orv-simulate exactly; orv_gym.baseline_policy.BaselinePolicy
+            # (direct mode, float32 observations) agrees to ~1e-7 (tests)
+            return ENV_IDS[valve], {"action_mode": "residual", "kth": self.kth}
+        return str(self.env_id), dict(self.env_kwargs)
+
+    @property
+    def action_mode(self) -> str:
+        if self.kind == "baseline":
+            return "residual"
+        return str(self.env_kwargs.get("action_mode", "direct"))
+
+    @property
+    def row_kth(self) -> float:
+        return self.kth if self.kind == "baseline" else float(self.env_kwargs.get("kth", 1.0))
+
+
+def canonical_env_id(env_id: str | None) -> str:
+    """The env id without gymnasium's ``orv_gym:`` module prefix."""
+    text = str(env_id)
+    return text.split(":", 1)[1] if text.startswith("orv_gym:") else text
+
+
+def baseline_label(kth: float) -> str:
+    return "baseline" if kth == 1.0 else f"baseline:kth={kth:g}"
+
+
+def baseline_spec(kth: float = 1.0) -> PolicySpec:
+    if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
+        raise EvaluationError(f"baseline k_th must be in (0, 1], got {kth!r}")
+    return PolicySpec(label=baseline_label(float(kth)), kind="baseline", kth=float(kth))
+
+
+def parse_policy(text: str) -> PolicySpec:
+    """A policy spec from the command line: ``baseline[:kth=K]`` or a run folder / model ``.zip`` path.
+
+    Only reads files (config.json); the model itself is checked by :func:`check_policy`.
+    """
+    text = text.strip()
+    if not text:
+        raise EvaluationError("empty policy spec")
+    if text == "baseline" or text.startswith("baseline:"):
+        kth = 1.0
+        for part in filter(None, text.split(":", 1)[1].split(",") if ":" in text else []):
+            key, _, value = part.partition("=")
+            if key.strip() != "kth" or not value:
+                raise EvaluationError(f"policy spec {text!r}: expected baseline or baseline:kth=K")
+            try:
+                kth = float(value)
+            except ValueError:
+                raise EvaluationError(f"policy spec {text!r}: k_th {value!r} is not a number") from None
+        try:
+            return baseline_spec(kth)
+        except EvaluationError as exc:
+            raise EvaluationError(f"policy spec {text!r}: {exc}") from None
+    return _learned_spec(Path(text))
+
+
+def _learned_spec(path: Path) -> PolicySpec:
+    if not path.exists():
+        raise EvaluationError(f"policy path {str(path)!r} does not exist")
+    if path.is_dir():
+        folder = path
+        model = next((folder / n for n in MODEL_FILES if (folder / n).is_file()), None)
+        if model is None:
+            raise EvaluationError(
+                f"policy path {str(path)!r}: run folder holds neither {' nor '.join(MODEL_FILES)}"
+            )
+        label = folder.resolve().name
+    else:
+        if path.suffix.lower() != ".zip":
+            raise EvaluationError(f"policy path {str(path)!r}: expected a run folder or a .zip model file")
+        model, folder = path, path.parent
+        label = f"{folder.resolve().name}/{path.stem}"
+    config_file = folder / "config.json"
+    if not config_file.is_file():
+        raise EvaluationError(f"policy path {str(path)!r}: no config.json in {str(folder)!r}")
+    try:
+        config = json.loads(config_file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise EvaluationError(f"policy path {str(path)!r}: cannot read {str(config_file)!r}: {exc}") from None
+    if not isinstance(config, dict):
+        raise EvaluationError(f"policy path {str(path)!r}: {str(config_file)!r} is not a JSON object")
+    algo, env_id = config.get("algo"), config.get("env_id")
+    env_kwargs = config.get("env_kwargs", {}) or {}
+    if not isinstance(algo, str) or not isinstance(env_id, str) or not isinstance(env_kwargs, dict):
+        raise EvaluationError(
+            f"policy path {str(path)!r}: {str(config_file)!r} needs \"algo\" (string), \"env_id\" (string) "
+            "and \"env_kwargs\" (object)"
+        )
+    if canonical_env_id(env_id) not in ENV_IDS.values():
+        raise EvaluationError(
+            f"policy path {str(path)!r}: env_id {env_id!r} is not one of {sorted(ENV_IDS.values())}"
+        )
+    # the statistics saved with the model: best_model.zip <-> best_vecnormalize.pkl (train.py), else vecnormalize.pkl
+    candidates = ([folder / "best_vecnormalize.pkl"] if model.stem == "best_model" else []) + [
+        folder / "vecnormalize.pkl"
+    ]
+    vecnorm = next((c for c in candidates if c.is_file()), None)
+    return PolicySpec(
+        label=label, kind="learned", model_path=str(model), algo=algo, env_id=canonical_env_id(env_id),
+        env_kwargs=dict(env_kwargs), vecnormalize_path=None if vecnorm is None else str(vecnorm),
+        source=str(model),
+    )
+
+
+def unique_labels(specs: Sequence[PolicySpec]) -> list[PolicySpec]:
+    out, seen = [], {}
+    for s in specs:
+        n = seen.get(s.label, 0) + 1
+        seen[s.label] = n
+        out.append(s if n == 1 else replace(s, label=f"{s.label}#{n}"))
+    return out
+
+
+def evaluation_env_kwargs(spec: PolicySpec, valve: str, keep_randomization: bool = False,
+                          extra: dict[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+    """The env id and kwargs a roll-out of ``spec`` on ``valve`` uses (the condition is set per reset)."""
+    env_id, kwargs = spec.env_setup(valve)
+    for key in FORCED_ENV_KWARGS:
+        kwargs.pop(key, None)
+    if not keep_randomization:
+        for key in RANDOMIZATION_ENV_KWARGS:
+            kwargs.pop(key, None)
+    if extra:
+        kwargs.update(extra)
+    return env_id, kwargs
+
+
+def make_env(env_id: str, kwargs: dict[str, Any], conditions: Sequence[Condition]):
+    """The env of a roll-out: its task ranges span ``conditions`` (each is then set per reset)."""
+    import gymnasium as gym
+
+    def span(values):
+        lo, hi = min(values), max(values)
+        return lo if lo == hi else (lo, hi)
+
+    return gym.make(
+        env_id,
+        max_episode_steps=10**9,  # the roll-out stops at the end of the rise itself
+        disable_env_checker=True,
+        dtheta_deg=span([c.dtheta_deg for c in conditions]),
+        mass_kg=span([c.mass_kg for c in conditions]),
+        period_s=span([c.period_s for c in conditions]),
+        **kwargs,
+    )
+
+
+def check_policy(spec: PolicySpec, valves: Sequence[str], conditions: Sequence[Condition],
+                 keep_randomization: bool = False) -> list[str]:
+    """Build the envs and (for a learned policy) load the model once; raise EvaluationError if anything fails.
+
+    Returns the valves the policy is evaluated on.
+    """
+    use = spec.valves(valves)
+    for valve in use:
+        env_id, kwargs = evaluation_env_kwargs(spec, valve, keep_randomization)
+        try:
+            env = make_env(env_id, kwargs, conditions)
+            for c in conditions:
+                env.reset(seed=0, options={"dtheta_deg": c.dtheta_deg, "mass_kg": c.mass_kg, "period_s": c.period_s})
+            env.step(np.zeros(env.action_space.shape, dtype=np.float32))  # loads the step kernel before workers fork
+        except Exception as exc:  # noqa: BLE001 - anything the env refuses is reported, naming the policy
+            raise EvaluationError(f"policy {spec.source!r} on {env_id}: the environment refused its settings: "
+                                  f"{one_line(exc)}") from None
+        if spec.kind == "learned":
+            act = _learned_actor(spec, env)  # raises EvaluationError naming the path
+            del act
+        env.close()
+    return use
+
+
+# ---------------------------------------------------------------------------
+# actors: obs -> action, the same loop for every policy
+
+Actor = Callable[[np.ndarray, bool], np.ndarray]
+MODEL_CACHE: dict[tuple[str, str], Any] = {}
+
+
+def _baseline_actor(spec: PolicySpec, env) -> Actor:
+    if env.unwrapped.action_mode == "direct":
+        from ..baseline_policy import BaselinePolicy
+
+        policy = BaselinePolicy.from_env(env)
+        memory: dict[str, Any] = {"state": None}
+
+        def act(obs: np.ndarray, first: bool) -> np.ndarray:
+            action, memory["state"] = policy.predict(
+                obs, state=None if first else memory["state"], episode_start=np.array([first]), deterministic=True
+            )
+            return action
+
+        return act
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    return lambda obs, first: zero
+
+
+def _load_model(spec: PolicySpec):
+    key = (str(spec.model_path), str(spec.algo))
+    if key in MODEL_CACHE:
+        return MODEL_CACHE[key]
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+    try:
+        cls = algorithm_class(str(spec.algo))
+    except UnknownAlgorithmError as exc:
+        raise EvaluationError(f"policy path {spec.model_path!r}: {exc} (config.json \"algo\")") from None
+    try:
+        model = cls.load(spec.model_path, device="cpu")
+    except Exception as exc:  # noqa: BLE001 - a corrupt zip raises anything from zipfile to torch
+        raise EvaluationError(
+            f"policy path {spec.model_path!r}: cannot load it as a {cls.__name__} model: {one_line(exc)}"
+        ) from None
+    MODEL_CACHE[key] = model
+    return model
+
+
+def _learned_actor(spec: PolicySpec, env) -> Actor:
+    model = _load_model(spec)
+    obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+    m_obs = getattr(model.observation_space, "shape", None)
+    m_act = getattr(model.action_space, "shape", None)
+    if m_obs != obs_shape or m_act != act_shape:
+        raise EvaluationError(
+            f"policy path {spec.model_path!r}: the model's spaces (observation {m_obs}, action {m_act}) do not "
+            f"match {spec.env_id} with its config.json env_kwargs (observation {obs_shape}, action {act_shape})"
+        )
+    normalize = None
+    if spec.vecnormalize_path:
+        try:
+            from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+            venv = DummyVecEnv([lambda: env])  # only carries the spaces: never stepped
+            vn = VecNormalize.load(spec.vecnormalize_path, venv)
+        except Exception as exc:  # noqa: BLE001
+            raise EvaluationError(
+                f"policy path {spec.vecnormalize_path!r}: cannot load the VecNormalize statistics: {one_line(exc)}"
+            ) from None
+        vn.training = False
+        vn.norm_reward = False
+        normalize = vn.normalize_obs
+    memory: dict[str, Any] = {"state": None}
+
+    def act(obs: np.ndarray, first: bool) -> np.ndarray:
+        o = normalize(obs) if normalize is not None else obs
+        action, memory["state"] = model.predict(
+            o, state=None if first else memory["state"], episode_start=np.array([first]), deterministic=True
+        )
+        return action
+
+    return act
+
+
+def make_actor(spec: PolicySpec, env) -> Actor:
+    return _baseline_actor(spec, env) if spec.kind == "baseline" else _learned_actor(spec, env)

@@ -1,0 +1,46 @@
+"""Helpers over result rows (one dict per policy x valve x condition, the CSV's columns)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .conditions import Condition
+
+CSV_COLUMNS = (
+    "policy", "kind", "valve", "kth", "action_mode", "experiment", "qn_lpm",
+    "dtheta_deg", "mass_kg", "period_s", "episodes",
+    "iae", "iae_std", "efficiency", "dip_deg", "recruit_angle_deg", "recruit_angles_deg",
+    "max_abs_error_deg", "final_error_deg", "dwell_s", "work_j", "energy_in_j", "status", "source",
+)
+
+
+def mean_of(values: Iterable[Any]) -> float | None:
+    """The mean of the finite values (None entries left out); None if there are none."""
+    vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.mean(vals)) if vals else None
+
+
+def policy_valve_pairs(rows: Sequence[dict]) -> list[tuple[str, str]]:
+    """(policy, valve) pairs in the order they first appear."""
+    out: dict[tuple[str, str], None] = {}
+    for r in rows:
+        out.setdefault((r["policy"], r["valve"]), None)
+    return list(out)
+
+
+def row_conditions(rows: Sequence[dict]) -> list[tuple[float, float]]:
+    """The sorted (rise, mass) pairs of the rows."""
+    return sorted({(r["dtheta_deg"], r["mass_kg"]) for r in rows})
+
+
+def is_reference_row(r: dict) -> bool:
+    return Condition(r["dtheta_deg"], r["mass_kg"], r["period_s"]).is_reference
+
+
+def select_rows(rows: Sequence[dict], **match) -> list[dict]:
+    """The rows whose columns equal every ``match`` value."""
+    return [r for r in rows if all(r.get(k) == v for k, v in match.items())]

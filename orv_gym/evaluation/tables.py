@@ -1,0 +1,169 @@
+"""Tables and summaries of evaluation rows: Markdown (summary.md) and CSV (results.csv) text.
+
+Pure functions of the rows; the command line writes their text atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import VALVES
+from ..text import fmt
+from .rows import CSV_COLUMNS, is_reference_row, mean_of, policy_valve_pairs, row_conditions
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
+    """Per (policy, valve): mean IAE and efficiency over the conditions, vs the same valve's k_th = 1 baseline."""
+    out = []
+    for policy, valve in policy_valve_pairs(rows):
+        sel = [r for r in rows if r["policy"] == policy and r["valve"] == valve]
+        base = {(r["dtheta_deg"], r["mass_kg"]): r for r in rows
+                if r["policy"] == "baseline" and r["valve"] == valve}
+        mean_iae = float(np.mean([r["iae"] for r in sel]))
+        mean_eff = mean_of(r["efficiency"] for r in sel)
+        ratio = eff_diff = None
+        matched = [(r, base[(r["dtheta_deg"], r["mass_kg"])]) for r in sel if (r["dtheta_deg"], r["mass_kg"]) in base]
+        if len(matched) == len(sel) and sel:
+            b_iae = float(np.mean([b["iae"] for _, b in matched]))
+            b_eff = mean_of(b["efficiency"] for _, b in matched)
+            ratio = mean_iae / b_iae if b_iae > 0 else None
+            eff_diff = None if (mean_eff is None or b_eff is None) else mean_eff - b_eff
+        out.append({
+            "policy": policy, "valve": valve, "kind": sel[0]["kind"], "kth": sel[0]["kth"],
+            "conditions": len(sel), "failures": sum(r["status"] != "ok" for r in sel),
+            "mean_iae": mean_iae, "mean_efficiency": mean_eff, "iae_ratio": ratio, "efficiency_diff": eff_diff,
+        })
+    return out
+
+
+def averaged_table(rows: Sequence[dict]) -> str:
+    body = [
+        (a["policy"], a["valve"].upper(), fmt(a["kth"], "g"), a["conditions"], a["failures"],
+         fmt(a["mean_iae"]), fmt(a["mean_efficiency"], ".4f"), fmt(a["iae_ratio"], ".3f"),
+         fmt(a["efficiency_diff"], "+.4f"))
+        for a in averaged(rows)
+    ]
+    return markdown_table(
+        ("policy", "valve", "k_th", "conditions", "failures", "mean IAE (rad s)", "mean efficiency",
+         "IAE / baseline", "efficiency - baseline"), body)
+
+
+def per_condition_table(rows: Sequence[dict]) -> str:
+    pairs = policy_valve_pairs(rows)
+    index = {(r["policy"], r["valve"], r["dtheta_deg"], r["mass_kg"]): r for r in rows}
+    header = ["dtheta (deg)", "mass (kg)"]
+    for p, v in pairs:
+        header += [f"{p} {v.upper()} IAE", f"{p} {v.upper()} eff"]
+    body = []
+    for d, m in row_conditions(rows):
+        line = [f"{d:g}", f"{m:g}"]
+        for p, v in pairs:
+            r = index.get((p, v, d, m))
+            flag = "" if r is None or r["status"] == "ok" else " (!)"
+            line += [fmt(r["iae"]) + flag if r else "-", fmt(r["efficiency"], ".4f") if r else "-"]
+        body.append(line)
+    return markdown_table(header, body)
+
+
+def kth_table(rows: Sequence[dict]) -> str:
+    """Baseline rows by k_th and valve: means over the grid, and the reference case if evaluated."""
+    base = [r for r in rows if r["kind"] == "baseline"]
+    kths = sorted({r["kth"] for r in base}, reverse=True)
+    valves = [v for v in VALVES if any(r["valve"] == v for r in base)]
+    has_ref = any(is_reference_row(r) for r in base)
+    header = ["k_th"]
+    for v in valves:
+        header += [f"{v.upper()} mean IAE", f"{v.upper()} mean eff", f"{v.upper()} IAE / k_th=1"]
+        if has_ref:
+            header += [f"{v.upper()} ref IAE", f"{v.upper()} ref dip (deg)"]
+    body = []
+    for k in kths:
+        line = [f"{k:g}"]
+        for v in valves:
+            sel = [r for r in base if r["kth"] == k and r["valve"] == v]
+            one = [r for r in base if r["kth"] == 1.0 and r["valve"] == v]
+            mi = mean_of(r["iae"] for r in sel)
+            m1 = mean_of(r["iae"] for r in one)
+            line += [fmt(mi), fmt(mean_of(r["efficiency"] for r in sel), ".4f"),
+                     fmt(mi / m1 if (mi is not None and m1) else None, ".3f")]
+            if has_ref:
+                ref = next((r for r in sel if is_reference_row(r)),
+                           None)
+                line += [fmt(ref["iae"]) if ref else "-", fmt(ref["dip_deg"], ".3f") if ref else "-"]
+        body.append(line)
+    return markdown_table(header, body)
+
+
+def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str = "Evaluation summary",
+                     command: str = "", figures: Sequence[str] = ()) -> str:
+    parts = [f"# {title}", ""]
+    if command:
+        parts += [f"Command: `{command}`", ""]
+    conds = row_conditions(rows)
+    parts += [
+        f"{len(conds)} condition(s) x {len(policy_valve_pairs(rows))} policy/valve pair(s); T = "
+        f"{', '.join(sorted({format(r['period_s'], 'g') for r in rows}))} s. IAE in rad s over [0, T] "
+        "(the env's per-step trapezoids summed), efficiency = bundle work / E_in. "
+        "(!) marks a roll-out that ended early (physical failure).",
+        "",
+    ]
+    for n in notes:
+        parts.append(f"* {n}")
+    if notes:
+        parts.append("")
+    parts += ["## Averaged over the conditions", "",
+              "IAE / baseline: mean IAE over the mean IAE of the same valve's k_th = 1 baseline on the same "
+              "conditions; efficiency - baseline: the difference of the mean efficiencies.", "",
+              averaged_table(rows), ""]
+    base_kths = {r["kth"] for r in rows if r["kind"] == "baseline"}
+    if len(base_kths) > 1:
+        parts += ["## Baseline by k_th", "", kth_table(rows), ""]
+    parts += ["## Per condition", "", per_condition_table(rows), ""]
+    if figures:
+        parts += ["## Figures", ""] + [f"![{Path(f).stem}]({Path(f).name})" for f in figures] + [""]
+    return "\n".join(parts)
+
+
+def _csv_value(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    if isinstance(value, (list, tuple)):
+        return ";".join(repr(float(v)) for v in value)
+    return str(value)
+
+
+def csv_text(rows: Sequence[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for r in rows:
+        writer.writerow([_csv_value(r.get(c)) for c in CSV_COLUMNS])
+    return buf.getvalue()
+
+
+def faults_section(rows: Sequence[dict], fault_names: Sequence[str]) -> str:
+    """summary.md tables for the fault scenarios (same columns as the nominal averaged table)."""
+    from ..envs.faults import NAMED_SCENARIOS
+
+    parts = ["", "## Fault scenarios", "",
+             "Each table averages the same grid with the fault on (orv_gym/envs/faults.py); ratios are against "
+             "the nominal k_th = 1 baseline of the same valve only when that baseline ran in the scenario.", ""]
+    for name in fault_names:
+        parts += [f"### {name}: `{NAMED_SCENARIOS[name]}`", "",
+                  averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]), ""]
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,98 @@
+"""Callbacks of a training run: SB3's checkpoint and evaluation callbacks, with atomic writes on top.
+
+SB3's own savers write in place (a crash mid-write leaves a broken file under
+the final name), so every file goes through :func:`orv_gym.atomic_files.atomic_save`.
+The schedule, the file names and the evaluation (which syncs the
+VecNormalize statistics into the evaluation env itself) are SB3's.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+
+from ..atomic_files import atomic_save, atomic_write_text
+from .config import RunConfig
+
+LATEST_FILE = "latest.json"  # in checkpoints/: the newest complete checkpoint, written last
+REPLAY_BUFFER_FILE = "replay_buffer.pkl"  # one file, overwritten: a buffer per checkpoint would fill the disk
+
+
+def save_model(model, path: Path) -> None:
+    """``model.save`` atomically (the temporary name ends with ``.zip``, so SB3 adds no suffix)."""
+    atomic_save(path, model.save)
+
+
+class AtomicCheckpointCallback(CheckpointCallback):
+    """SB3's CheckpointCallback, every file written atomically, then ``latest.json`` naming them.
+
+    ``save_freq_steps`` counts env steps over all ``n_envs`` envs (0: only the
+    final checkpoint, :meth:`save`). The replay buffer (off-policy
+    algorithms) is one overwritten file, :data:`REPLAY_BUFFER_FILE`.
+    """
+
+    def __init__(self, folder: Path, save_freq_steps: int, n_envs: int, off_policy: bool) -> None:
+        super().__init__(save_freq=max(save_freq_steps // n_envs, 1) if save_freq_steps > 0 else 0,
+                         save_path=str(folder), name_prefix="model", save_replay_buffer=off_policy,
+                         save_vecnormalize=True)
+        self.folder = Path(folder)
+
+    def _on_step(self) -> bool:
+        if self.save_freq > 0 and self.n_calls % self.save_freq == 0:
+            self.save()
+        return True
+
+    def save(self) -> None:
+        model_path = Path(self._checkpoint_path(extension="zip"))
+        entry = {"timesteps": self.num_timesteps, "model": model_path.name}
+        save_model(self.model, model_path)
+        venv = self.model.get_vec_normalize_env()
+        if venv is not None:
+            path = Path(self._checkpoint_path("vecnormalize_", extension="pkl"))
+            entry["vecnormalize"] = path.name
+            atomic_save(path, venv.save)
+        if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
+            entry["replay_buffer"] = REPLAY_BUFFER_FILE
+            atomic_save(self.folder / REPLAY_BUFFER_FILE, self.model.save_replay_buffer)
+        atomic_write_text(self.folder / LATEST_FILE, json.dumps(entry, indent=2))
+
+
+class SaveBestModel(BaseCallback):
+    """Run by EvalCallback on a new best: ``best_model.zip`` and ``best_vecnormalize.pkl``, atomically.
+
+    (EvalCallback's own ``best_model_save_path`` writes in place and not the statistics.)
+    """
+
+    def __init__(self, folder: Path) -> None:
+        super().__init__()
+        self.folder = Path(folder)
+
+    def _on_step(self) -> bool:
+        save_model(self.model, self.folder / "best_model.zip")
+        venv = self.model.get_vec_normalize_env()
+        if venv is not None:
+            atomic_save(self.folder / "best_vecnormalize.pkl", venv.save)
+        return True
+
+
+def make_callbacks(model_dir: Path, config: RunConfig, eval_env, off_policy: bool):
+    """(all callbacks, the checkpoint callback) of a run writing into ``model_dir``."""
+    callbacks: list[BaseCallback] = []
+    if config.eval_freq > 0:
+        callbacks.append(
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=len(config.eval_conditions),
+                eval_freq=max(config.eval_freq // config.n_envs, 1),
+                log_path=str(model_dir / "eval"),
+                best_model_save_path=None,
+                callback_on_new_best=SaveBestModel(model_dir),
+                deterministic=True,
+                verbose=0,
+            )
+        )
+    checkpoint = AtomicCheckpointCallback(model_dir / "checkpoints", config.save_freq, config.n_envs, off_policy)
+    callbacks.append(checkpoint)
+    return CallbackList(callbacks), checkpoint
