@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import bundle_volume
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -56,13 +57,6 @@ def valid_contractions(mu: MuscleParams, margin: float = 0.02, count: int = 9) -
 
 def central_difference(f, x: float, h: float) -> float:
     return (f(x + h) - f(x - h)) / (2.0 * h)
-
-
-def bundle_volume(params: SystemParams, angle: float) -> tuple[float, float]:
-    """(V(x_b), A_eff(x_b)) at arm angle ``angle`` (x_b = x_b0 + r_p theta)."""
-    xb = params.arm.bundle_offset_m + params.arm.lever_m * angle
-    args = muscle_args(params.muscle)
-    return volume(xb, *args), active_area(xb, *args)
 
 
 def gas_volume_for(params: SystemParams, supply_pa: float) -> float:

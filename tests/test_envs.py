@@ -24,26 +24,16 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
+from helpers import IDS, MODES, MVS, NOISE, ORV, RANDOMIZE, VALVE, assert_finite_info, assert_same
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import orv_gym
-from agents.baseline import BaselinePolicy
+from orv_gym.baseline_policy import BaselinePolicy
 from orv_gym.params import preset
 from orv_gym.simulation import simulate_arm
 
-ORV = "orv_gym/ORVArm-v0"
-MVS = "orv_gym/MVSArm-v0"
-IDS = (ORV, MVS)
-VALVE = {ORV: "orv", MVS: "mvs"}
-MODES = ("direct", "residual", "threshold")
-NOISE = {"angle_rad": 2.0e-3, "pressure_pa": 5.0e3}
-RANDOMIZE = {
-    "tip_mass": (0.9, 1.1),
-    "precharge_pressure": (0.9, 1.1),
-    "bulk_modulus": (0.8, 1.2),
-    "nominal_flow": (0.9, 1.1),
-}
 REFERENCE = {"dtheta_deg": 20.0, "mass_kg": 2.2}  # simulate_arm's REFERENCE_CASE
+REFERENCE_PERIOD_S = 0.5
 GRID_CORNERS = [(20.0, 1.0), (20.0, 2.2), (45.0, 1.0), (45.0, 2.2)]
 
 
@@ -85,32 +75,6 @@ def run_episode(env, action_fn, seed=None, options=None):
         obs = out[0]
         if out[2] or out[3]:
             return steps
-
-
-def assert_same(a, b, where=""):
-    """Bit-identical nested values (dicts, arrays, numbers, strings)."""
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and a.keys() == b.keys(), where
-        for key in a:
-            assert_same(a[key], b[key], f"{where}[{key!r}]")
-    elif isinstance(a, np.ndarray):
-        assert isinstance(b, np.ndarray) and a.dtype == b.dtype, where
-        assert np.array_equal(a, b), where
-    else:
-        assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
-
-
-def assert_finite_info(info, where=""):
-    for key, value in info.items():
-        if isinstance(value, dict):
-            assert_finite_info(value, f"{where}{key}.")
-        elif isinstance(value, (bool, str, np.bool_)):
-            continue
-        elif isinstance(value, np.ndarray):
-            assert np.all(np.isfinite(value)), f"info[{where}{key}] = {value}"
-        else:
-            assert isinstance(value, (int, float)), f"info[{where}{key}] has type {type(value)}"
-            assert math.isfinite(value), f"info[{where}{key}] = {value}"
 
 
 def baseline_policy_fn(env):
@@ -798,4 +762,31 @@ def test_time_limit_long_enough_does_not_warn():
         steps = run_episode(env, lambda obs: zeros(env), seed=0)
     assert [str(w.message) for w in caught] == []
     assert len(steps) == 1000 and steps[-1][3]
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_observation_layout_names_what_the_compiled_writer_fills(env_id):
+    """orv_gym.envs.observation is the one description of the observation; the kernel writes that order."""
+    from orv_gym.envs import kernel
+
+    env = make(env_id, units=3, preview_s=(0.01, 0.05))
+    base = env.unwrapped
+    layout = base.obs_layout
+    obs, info = env.reset(seed=0, options=REFERENCE)
+    assert layout.size == obs.shape[0] == base.observation_space.shape[0]
+    for _ in range(60):
+        obs, _, _, _, info = env.step(zeros(env))
+    scale = base.nominal.power.precharge_pressure_pa
+    assert obs[layout.angle] * kernel.ANGLE_SCALE == pytest.approx(info["angle_rad"], abs=1e-6)
+    assert obs[layout.index("reference")] * kernel.ANGLE_SCALE == pytest.approx(info["reference_rad"], abs=1e-6)
+    assert obs[layout.supply] * scale == pytest.approx(info["supply_pressure_pa"], rel=1e-6)
+    assert np.allclose(obs[layout.pressures] * scale, info["muscle_pressures_pa"], rtol=1e-6, atol=1.0)
+    w = base.nominal.valve.rated_stroke_m
+    assert np.allclose(obs[layout.slices["spools"]] * w, info["spool_m"], rtol=1e-6, atol=1e-9)
+    assert obs[layout.phase] * REFERENCE_PERIOD_S == pytest.approx(info["time_s"], abs=1e-6)
+    task = obs[layout.task]
+    assert task[1] * kernel.ANGLE_SCALE == pytest.approx(math.radians(REFERENCE["dtheta_deg"]), rel=1e-6)
+    assert task[3] * kernel.MASS_SCALE == pytest.approx(REFERENCE["mass_kg"], rel=1e-6)
+    assert 0.0 < obs[layout.recruitment] <= 1.0
     env.close()

@@ -14,29 +14,30 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import IDS, MVS, ORV, assert_finite_info, assert_same
 
 import orv_gym  # noqa: F401  (registers the envs)
 from orv_gym.controller import BaselineController
+from orv_gym.envs.base import DEFAULT_PREVIEW_S
 from orv_gym.envs.faults import BURST_PORTS, NAMED_SCENARIOS, parse_faults
+from orv_gym.envs.kernel import ANGLE_SCALE
+from orv_gym.envs.observation import ObservationLayout
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.model import layout as L
 from orv_gym.model.initial import initial_state
 from orv_gym.model.system import evaluate, make_buffers, muscle_pressures
 from orv_gym.model.valves import orifice_g
 from orv_gym.params import ControllerParams, preset
-from orv_gym.simulation import ArmTask
+from orv_gym.tasks import ArmTask
 
-ORV = "orv_gym/ORVArm-v0"
-MVS = "orv_gym/MVSArm-v0"
-IDS = (ORV, MVS)
-VALVE = {ORV: "orv", MVS: "mvs"}
 HEAVY = 2.2  # kg: unit 2 is recruited during the rise
 LIGHT = 1.8  # kg: unit 1 alone (nearly) carries the arm
 RISE = 20.0  # deg
 CONDITIONS = (HEAVY, LIGHT)
 DT = 1.0e-3  # the default control (and agent) period
-ANGLE_SCALE = math.pi / 4.0  # obs[2] = angle / ANGLE_SCALE
-I_SUPPLY = 6 + 4 + 4  # obs index of supply pressure / nominal pre-charge (4 preview entries)
+# the default env's observation layout: angle, supply and muscle pressures come before the spools, so the
+# ORV's and the MVS's agree on them
+OBS = ObservationLayout(n_units=2, n_spools=1, n_preview=len(DEFAULT_PREVIEW_S))
 
 # what info["faults"] reports for each named scenario: exact values, or (low, high) for drawn ones
 EXPECTED_DRAWS = {
@@ -101,32 +102,6 @@ def run(env_id: str, faults, mass: float = HEAVY, seed: int = 0, **kwargs):
         return episode(env, seed=seed)
     finally:
         env.close()
-
-
-def assert_finite_info(info, where=""):
-    for key, value in info.items():
-        if isinstance(value, dict):
-            assert_finite_info(value, f"{where}{key}.")
-        elif isinstance(value, (bool, str, np.bool_)):
-            continue
-        elif isinstance(value, np.ndarray):
-            assert np.all(np.isfinite(value)), f"info[{where}{key}] = {value}"
-        else:
-            assert isinstance(value, (int, float)), f"info[{where}{key}] has type {type(value)}"
-            assert math.isfinite(value), f"info[{where}{key}] = {value}"
-
-
-def assert_same(a, b, where=""):
-    """Bit-identical nested values (dicts, arrays, numbers, strings)."""
-    if isinstance(a, dict):
-        assert isinstance(b, dict) and a.keys() == b.keys(), where
-        for key in a:
-            assert_same(a[key], b[key], f"{where}[{key!r}]")
-    elif isinstance(a, np.ndarray):
-        assert isinstance(b, np.ndarray) and a.dtype == b.dtype, where
-        assert np.array_equal(a, b), where
-    else:
-        assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
 
 
 def assert_same_episode(a, b):
@@ -466,7 +441,7 @@ def test_supply_droop_lowers_the_supply_pressure(env_id):
         nominal_p = preset("default").power.precharge_pressure_pa
         assert info0["supply_pressure_pa"] == pytest.approx(0.85 * nominal_p, rel=1e-9)
         assert n_info0["supply_pressure_pa"] == pytest.approx(nominal_p, rel=1e-9)
-        assert obs0[I_SUPPLY] == pytest.approx(0.85, rel=1e-6)  # scaled by the nominal pre-charge
+        assert obs0[OBS.supply] == pytest.approx(0.85, rel=1e-6)  # scaled by the nominal pre-charge
         supply = np.array([s[4]["supply_pressure_pa"] for s in steps])
         n_supply = np.array([s[4]["supply_pressure_pa"] for s in n_steps])
         assert np.all(supply < n_supply - 0.05 * nominal_p)
@@ -492,15 +467,15 @@ def test_sensor_bias_shifts_the_readings_not_the_plant(env_id):
     scale = preset("default").power.precharge_pressure_pa
     # at reset: the true state is the no-fault one, the readings are offset by the bias
     assert info0["angle_rad"] == n_info0["angle_rad"]
-    assert obs0[2] * ANGLE_SCALE - info0["angle_rad"] == pytest.approx(bias, abs=1e-6)
-    assert obs0[2] * ANGLE_SCALE - n_obs0[2] * ANGLE_SCALE == pytest.approx(bias, abs=1e-6)
-    assert obs0[I_SUPPLY] * scale - info0["supply_pressure_pa"] == pytest.approx(p_bias, abs=1.0)
+    assert obs0[OBS.angle] * ANGLE_SCALE - info0["angle_rad"] == pytest.approx(bias, abs=1e-6)
+    assert obs0[OBS.angle] * ANGLE_SCALE - n_obs0[OBS.angle] * ANGLE_SCALE == pytest.approx(bias, abs=1e-6)
+    assert obs0[OBS.supply] * scale - info0["supply_pressure_pa"] == pytest.approx(p_bias, abs=1.0)
     # every step: observed = true + bias (the bias has no noise around it here)
     for obs, _, _, _, info in steps:
-        assert obs[2] * ANGLE_SCALE - info["angle_rad"] == pytest.approx(bias, abs=1e-6)
-        assert obs[I_SUPPLY] * scale - info["supply_pressure_pa"] == pytest.approx(p_bias, abs=1.0)
+        assert obs[OBS.angle] * ANGLE_SCALE - info["angle_rad"] == pytest.approx(bias, abs=1e-6)
+        assert obs[OBS.supply] * scale - info["supply_pressure_pa"] == pytest.approx(p_bias, abs=1.0)
         for i, p in enumerate(info["muscle_pressures_pa"]):
-            assert obs[I_SUPPLY + 1 + i] * scale == pytest.approx(max(p + p_bias, 0.0), abs=1.0)
+            assert obs[OBS.pressures][i] * scale == pytest.approx(max(p + p_bias, 0.0), abs=1.0)
     # the baseline acts on the biased angle: early in the rise (before recruitment) the true angle
     # settles below the reference by about the bias, where the no-fault arm tracks it
     _, _, n_steps = nominal(env_id, HEAVY)
@@ -513,7 +488,7 @@ def test_sensor_bias_drawn_from_a_range_is_reported():
     obs, info = env.reset(seed=11)
     b = info["faults"]["angle_bias_rad"]
     assert -0.01 <= b <= 0.01 and b != 0.0 and info["faults"]["pressure_bias_pa"] == 0.0
-    assert obs[2] * ANGLE_SCALE - info["angle_rad"] == pytest.approx(b, abs=1e-6)
+    assert obs[OBS.angle] * ANGLE_SCALE - info["angle_rad"] == pytest.approx(b, abs=1e-6)
     env.close()
 
 

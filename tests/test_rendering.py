@@ -10,11 +10,11 @@ import warnings
 import matplotlib
 import numpy as np
 import pytest
+from helpers import bundle_volume
 
 from orv_gym.envs.rendering import HEIGHT, WIDTH, ArmRenderer
 from orv_gym.model import layout as L
 from orv_gym.model.initial import initial_state
-from orv_gym.model.muscle import volume
 from orv_gym.params import preset
 
 CASES = [("orv", 2), ("orv", 3), ("mvs", 2), ("mvs", 3)]
@@ -40,12 +40,6 @@ def agg(monkeypatch):
 
     plt.close("all")
     matplotlib.use(previous, force=True)
-
-
-def bundle_volume(params, angle):
-    mu, arm = params.muscle, params.arm
-    xb = arm.bundle_offset_m + arm.lever_m * angle
-    return volume(xb, mu.rest_length_m, mu.rest_radius_m, mu.a, mu.b)
 
 
 def draw(renderer, params, y, t=0.2):
@@ -84,7 +78,7 @@ def test_frame_changes_with_muscle_pressure(system, unit):
     params, y = system
     r = ArmRenderer(params)
     sl = L.state_slices(params.n_units, params.n_spools)
-    Vb = bundle_volume(params, ANGLE)
+    Vb, _ = bundle_volume(params, ANGLE)
     low, high = y.copy(), y.copy()
     low[sl["fluid_volume"].start + unit] = Vb  # taut at zero pressure
     high[sl["fluid_volume"].start + unit] = Vb * math.exp(500e3 / params.muscle.bulk_modulus_pa)
@@ -110,7 +104,7 @@ def test_slack_muscle_renders_differently(system):
     params, y = system
     r = ArmRenderer(params)
     sl = L.state_slices(params.n_units, params.n_spools)
-    Vb = bundle_volume(params, ANGLE)
+    Vb, _ = bundle_volume(params, ANGLE)
     i = sl["fluid_volume"].start + params.n_units - 1  # an inactive muscle
     taut, slack = y.copy(), y.copy()
     taut[i] = Vb  # zero pressure both ways: only tautness differs

@@ -20,6 +20,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import IDS, MODES, MVS, NOISE, ORV, RANDOMIZE
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -33,17 +34,6 @@ from orv_gym.model.system import evaluate, make_buffers, muscle_pressures
 from orv_gym.params import STRAIN_MARGIN, ArmParams, MuscleParams, ParameterError, PowerUnitParams, ValveParams, preset
 
 REPO = Path(__file__).resolve().parents[1]
-ORV = "orv_gym/ORVArm-v0"
-MVS = "orv_gym/MVSArm-v0"
-IDS = (ORV, MVS)
-MODES = ("direct", "residual", "threshold")
-NOISE = {"angle_rad": 2.0e-3, "pressure_pa": 5.0e3}
-RANDOMIZE = {
-    "tip_mass": (0.9, 1.1),
-    "precharge_pressure": (0.9, 1.1),
-    "bulk_modulus": (0.8, 1.2),
-    "nominal_flow": (0.9, 1.1),
-}
 DT = 1.0e-3
 FAST_BALANCE_TOLERANCE = 1e-9  # as tests/test_physics.py: the fast path books volume to rounding
 

@@ -6,12 +6,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import IDS, ORV
 
 import orv_gym  # noqa: F401
 from orv_gym.envs.sb3 import BatchedVecEnv
 from orv_gym.envs.vector import MuscleArmVectorEnv
 
-IDS = ["orv_gym/ORVArm-v0", "orv_gym/MVSArm-v0"]
 KW = {"obs_noise": {"angle_rad": 1e-4, "pressure_pa": 500.0}, "randomize": {"tip_mass": (0.9, 1.1)}}
 
 
@@ -82,7 +82,7 @@ def test_vector_api_shapes_dtypes_and_seeding():
 
 
 def test_same_step_autoreset_reports_the_final_observation():
-    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP,
+    venv = gym.make_vec(ORV, num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP,
                         action_mode="residual", agent_dt=0.005, dtheta_deg=20.0, mass_kg=2.2)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     venv.reset(seed=0)
@@ -101,14 +101,14 @@ def test_same_step_autoreset_reports_the_final_observation():
     (np.array([[np.inf], [0.0]], np.float32), "finite"),
 ])
 def test_bad_actions_are_rejected(bad, match):
-    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2)
+    venv = gym.make_vec(ORV, num_envs=2)
     venv.reset(seed=0)
     with pytest.raises(ValueError, match=match):
         venv.step(bad)
 
 
 def test_step_before_reset_and_bad_num_envs():
-    venv = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2)
+    venv = gym.make_vec(ORV, num_envs=2)
     with pytest.raises(RuntimeError, match="reset"):
         venv.step(np.zeros((2, 1), np.float32))
     with pytest.raises(ValueError, match="num_envs"):
@@ -120,10 +120,10 @@ def test_sb3_adapter_matches_the_vector_env_and_trains():
     from stable_baselines3.common.vec_env import VecMonitor
 
     kwargs = {"action_mode": "residual", "agent_dt": 0.005, "dtheta_deg": 20.0, "mass_kg": 2.2}
-    adapter = BatchedVecEnv("orv_gym/ORVArm-v0", 2, kwargs)
+    adapter = BatchedVecEnv(ORV, 2, kwargs)
     adapter.seed(3)
     obs = adapter.reset()
-    ref = gym.make_vec("orv_gym/ORVArm-v0", num_envs=2, **kwargs)
+    ref = gym.make_vec(ORV, num_envs=2, **kwargs)
     ref_obs, _ = ref.reset(seed=3)
     assert np.array_equal(obs, ref_obs)
     for _ in range(100):

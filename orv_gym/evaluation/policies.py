@@ -282,15 +282,20 @@ def _load_model(spec: PolicySpec):
 
 
 def _learned_actor(spec: PolicySpec, env) -> Actor:
+    from stable_baselines3.common.utils import check_for_correct_spaces
+
     model = _load_model(spec)
-    obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
-    m_obs = getattr(model.observation_space, "shape", None)
-    m_act = getattr(model.action_space, "shape", None)
-    if m_obs != obs_shape or m_act != act_shape:
+    try:
+        check_for_correct_spaces(env, model.observation_space, model.action_space)
+    except ValueError as exc:
+        obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+        m_obs = getattr(model.observation_space, "shape", None)
+        m_act = getattr(model.action_space, "shape", None)
         raise EvaluationError(
             f"policy path {spec.model_path!r}: the model's spaces (observation {m_obs}, action {m_act}) do not "
-            f"match {spec.env_id} with its config.json env_kwargs (observation {obs_shape}, action {act_shape})"
-        )
+            f"match {spec.env_id} with its config.json env_kwargs (observation {obs_shape}, action {act_shape}): "
+            f"{one_line(exc)}"
+        ) from None
     normalize = None
     if spec.vecnormalize_path:
         try:
