@@ -27,8 +27,9 @@ from orv_gym.simulation import ArmTask, simulate_arm
 OUT = Path(__file__).parent / "results" / "agreement.json"
 
 
-def substeps_per_step(params, task, solver_params=SolverParams()):
+def substeps_per_step(params, task, solver_params=None):
     """Run the fast path once, counting substeps (through the integrator factory)."""
+    solver_params = solver_params or SolverParams()
     made = {}
     original = S.make_integrator
 

@@ -40,9 +40,7 @@ import argparse
 import gc
 import json
 import os
-import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -54,16 +52,18 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+import _common as common  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numba  # noqa: E402
+from _common import source_fingerprint  # noqa: E402
 
 import orv_gym  # noqa: E402,F401  (registers the envs)
-from agents.baseline import BaselinePolicy  # noqa: E402
+from orv_gym.baseline_policy import BaselinePolicy  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
 from orv_gym.model.initial import initial_state  # noqa: E402
 from orv_gym.params import SolverParams, preset  # noqa: E402
-from orv_gym.simulation import ArmTask  # noqa: E402
+from orv_gym.tasks import ArmTask  # noqa: E402
 
 TARGET_RATIO = 3.0  # direct-mode step cost / Pendulum-v1 step cost
 ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
@@ -83,47 +83,9 @@ CONFIGS = {
 # 0. machine info
 
 
-def load_average() -> list[float]:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return []
-
-
 def machine_info() -> dict:
-    try:
-        nproc = len(os.sched_getaffinity(0))
-    except AttributeError:
-        nproc = os.cpu_count()
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    info = {
-        "platform": platform.platform(),
-        "cpu": cpu,
-        "nproc": nproc,
-        "python": sys.version.split()[0],
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "gymnasium": gym.__version__,
-        "load_average_start": load_average(),
-    }
-    try:
-        info["git_head"] = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "orv_gym", "agents"], cwd=REPO, capture_output=True, text=True
-        ).stdout.splitlines()
-        info["dirty_files"] = [line.strip() for line in dirty if line.strip()]
-    except (OSError, subprocess.CalledProcessError):
-        info["git_head"] = None
-    return info
+    return common.machine_info(numpy=np.__version__, numba=numba.__version__, gymnasium=gym.__version__,
+                               **source_fingerprint(("orv_gym", "agents")))
 
 
 # ---------------------------------------------------------------------------
@@ -328,7 +290,7 @@ def main(argv=None) -> int:
             runs[key].append(w.run())
     env_results = {key: summarize(rs) for key, rs in runs.items()}
     pend = env_results["pendulum"]["us_per_step_median"]
-    for key, res in env_results.items():
+    for res in env_results.values():
         res["ratio_to_pendulum"] = res["us_per_step_median"] / pend
 
     # -- 3. bare plant ------------------------------------------------------------------
@@ -380,7 +342,7 @@ def main(argv=None) -> int:
     for v in verdicts:
         print(v)
 
-    load_end = load_average()
+    load_end = common.load_average()
     if load_end and machine["nproc"] and load_end[0] > 0.5 * machine["nproc"]:
         msg = f"load average at the end {load_end}: timings may be disturbed"
         warnings_out.append(msg)

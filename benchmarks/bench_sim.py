@@ -39,11 +39,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
-import hashlib
 import inspect
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -57,8 +55,10 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+import _common as common  # noqa: E402
 import numba  # noqa: E402
 import scipy  # noqa: E402
+from _common import load_average, source_fingerprint  # noqa: E402
 from numba import njit  # noqa: E402
 
 from orv_gym.integrate.fast import FastIntegrator, advance  # noqa: E402
@@ -76,59 +76,9 @@ DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_sim.json"
 # 0. machine info
 
 
-def load_average() -> list[float]:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return []
-
-
-def source_fingerprint() -> dict:
-    """Which code was measured: git HEAD (read only), dirty files, hash of orv_gym/*.py."""
-    info: dict = {}
-    try:
-        info["git_head"] = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "orv_gym"], cwd=REPO, capture_output=True, text=True
-        ).stdout.split("\n")
-        info["dirty_files"] = [line.strip() for line in dirty if line.strip()]
-    except (OSError, subprocess.CalledProcessError):
-        info["git_head"] = None
-    digest = hashlib.sha256()
-    for path in sorted((REPO / "orv_gym").rglob("*.py")):
-        digest.update(path.relative_to(REPO).as_posix().encode())
-        digest.update(path.read_bytes())
-    info["orv_gym_sha256"] = digest.hexdigest()
-    return info
-
-
 def machine_info() -> dict:
-    try:
-        nproc = len(os.sched_getaffinity(0))
-    except AttributeError:
-        nproc = os.cpu_count()
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "platform": platform.platform(),
-        "cpu": cpu,
-        "python": sys.version.split()[0],
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "scipy": scipy.__version__,
-        "nproc": nproc,
-        "load_average_start": load_average(),
-        "numba_cache_dir_env": os.environ.get("NUMBA_CACHE_DIR"),
-        "source": source_fingerprint(),
-    }
+    return common.machine_info(numpy=np.__version__, numba=numba.__version__, scipy=scipy.__version__,
+                               numba_cache_dir_env=os.environ.get("NUMBA_CACHE_DIR"), source=source_fingerprint())
 
 
 # ---------------------------------------------------------------------------

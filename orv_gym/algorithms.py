@@ -25,7 +25,7 @@ def algorithms() -> dict[str, type]:
         import sb3_contrib
     except ImportError:  # sb3-contrib is optional
         return table
-    table.update({name.lower(): getattr(sb3_contrib, name) for name in CONTRIB_ALGORITHMS if hasattr(sb3_contrib, name)})
+    table.update({n.lower(): getattr(sb3_contrib, n) for n in CONTRIB_ALGORITHMS if hasattr(sb3_contrib, n)})
     return table
 
 

@@ -362,7 +362,8 @@ class SystemParams:
             raise ParameterError(f"SystemParams.n_units must be an int >= 2, got {self.n_units!r}")
         if self.n_units > 16:
             raise ParameterError(f"SystemParams.n_units must be <= 16, got {self.n_units!r}")
-        for name, kind in (("muscle", MuscleParams), ("valve", ValveParams), ("arm", ArmParams), ("power", PowerUnitParams)):
+        groups = (("muscle", MuscleParams), ("valve", ValveParams), ("arm", ArmParams), ("power", PowerUnitParams))
+        for name, kind in groups:
             if not isinstance(getattr(self, name), kind):
                 raise ParameterError(
                     f"SystemParams.{name} must be a {kind.__name__}, got {getattr(self, name)!r}"

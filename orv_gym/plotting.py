@@ -265,7 +265,8 @@ def plot_qn_sweep(trajectories: Sequence[dict], path: str | Path) -> None:
         for i, t in enumerate(sel):
             if i == 0:
                 axes[0, j].plot(t["time"], np.degrees(t["reference"]), "k--", lw=1.2, label="reference")
-            axes[0, j].plot(t["time"], np.degrees(t["angle"]), color=f"C{i}", lw=1.1, label=f"Q_N {t['qn_lpm']:g} l/min")
+            axes[0, j].plot(t["time"], np.degrees(t["angle"]), color=f"C{i}", lw=1.1,
+                            label=f"Q_N {t['qn_lpm']:g} l/min")
             if t["muscle_pressures"].shape[1] > 1:
                 axes[1, j].plot(t["time"], t["muscle_pressures"][:, 1] / 1e3, color=f"C{i}", lw=1.1)
         axes[0, j].set_title(f"{v.upper()}: reference case, Q_N sweep (k_th = 1)", fontsize=9)

@@ -358,8 +358,8 @@ def test_orv_opening_derivatives_match_finite_difference(n):
             continue
         for k in range(n):
             sup, dsup, ven, dven = orv_port_openings(s, k, W)
-            fd_sup = central_difference(lambda z: orv_port_openings(z, k, W)[0], s, h)
-            fd_ven = central_difference(lambda z: orv_port_openings(z, k, W)[2], s, h)
+            fd_sup = central_difference(lambda z, k=k: orv_port_openings(z, k, W)[0], s, h)
+            fd_ven = central_difference(lambda z, k=k: orv_port_openings(z, k, W)[2], s, h)
             assert dsup == pytest.approx(fd_sup, abs=1e-6)
             assert dven == pytest.approx(fd_ven, abs=1e-6)
 
@@ -678,7 +678,7 @@ def test_supply_pressure_slope_matches_finite_difference():
     for absolute in (True, False):
         for vg in (2.5e-4, 3.5e-4, 3.8e-4, 4.5e-4):
             h = 1e-6 * vg
-            fd = central_difference(lambda v: supply_pressure(v, psi, vsi, patm, absolute), vg, h)
+            fd = central_difference(lambda v, absolute=absolute: supply_pressure(v, psi, vsi, patm, absolute), vg, h)
             assert supply_pressure_slope(vg, psi, vsi, patm, absolute) == pytest.approx(fd, rel=1e-6)
 
 

@@ -140,7 +140,7 @@ def test_named_scenario_runs_a_finite_episode(name, env_id):
                 assert want[0] <= drawn[key] <= want[1], (where, key, drawn[key])
             else:
                 assert drawn[key] == want, (where, key, drawn[key])
-        for obs, reward, terminated, truncated, info in steps:
+        for obs, reward, _terminated, _truncated, info in steps:
             assert np.all(np.isfinite(obs)) and obs in env.observation_space, where
             assert math.isfinite(reward), where
             assert_finite_info(info)
@@ -557,7 +557,7 @@ def test_the_fault_feature_leaves_the_no_fault_rng_stream_alone(env_id):
         assert_same(info, firsts[0][1])
         assert info["faults"] == {}
     seconds = [env.reset() for env in envs]
-    for obs, info in seconds[1:]:
+    for obs, _info in seconds[1:]:
         assert_same(obs, seconds[0][0])
     # the task is the first two uniform draws of the seeded stream: nothing drawn before or between
     rng, _ = seeding.np_random(5)

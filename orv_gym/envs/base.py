@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import math
-import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..controller import C_KTH, BaselineController, pack_controller
+from ..controller import C_KTH, BaselineController
 from ..integrate.fast import error_scale, workspace_size
 from ..model import layout as L
 from ..model.initial import initial_state
@@ -107,7 +107,9 @@ class MuscleArmEnv(gym.Env):
         agent_dt = self.control_dt if agent_dt is None else float(agent_dt)
         ratio = agent_dt / self.control_dt
         if not (math.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
-            raise ValueError(f"agent_dt must be a positive multiple of control_dt={self.control_dt!r}, got {agent_dt!r}")
+            raise ValueError(
+                f"agent_dt must be a positive multiple of control_dt={self.control_dt!r}, got {agent_dt!r}"
+            )
         self.control_steps_per_action = int(round(ratio))
         self.agent_dt = self.control_steps_per_action * self.control_dt
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.agent_dt))}

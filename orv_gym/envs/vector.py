@@ -17,14 +17,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit
 
-from . import kernel as K
 from ..model.layout import STATUS_NAMES
+from . import kernel as K
 from .base import THRESHOLD_KTH_MIN, MuscleArmEnv
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
@@ -113,7 +112,7 @@ class MuscleArmVectorEnv(VectorEnv):
             options = dict(options)
             mask = np.asarray(options.pop("reset_mask"), dtype=bool)
         infos: dict[str, Any] = {}
-        for i, env in enumerate(self.envs):
+        for i in range(len(self.envs)):
             if mask is not None and not mask[i]:
                 continue
             obs, info = self._reset_one(i, seed=seeds[i], options=options)
@@ -168,7 +167,8 @@ class MuscleArmVectorEnv(VectorEnv):
                 reset_infos.append((int(i), info))
                 active[i] = False
         elif self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._autoreset):
-            raise RuntimeError(f"sub-env(s) {np.nonzero(self._autoreset)[0].tolist()} need a reset (autoreset disabled)")
+            waiting = np.nonzero(self._autoreset)[0].tolist()
+            raise RuntimeError(f"sub-env(s) {waiting} need a reset (autoreset disabled)")
         for i, env in enumerate(self.envs):
             if not active[i]:
                 continue

@@ -81,7 +81,7 @@ def load_hyperparams(path: str | Path | None, env_id: str, algo: str) -> dict[st
 
 def check_algo_kwargs(cls: type, kwargs: dict[str, Any]) -> None:
     """Refuse a hyperparameter the algorithm's constructor does not take."""
-    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}  # type: ignore[misc]
     unknown = sorted(set(kwargs) - accepted)
     if unknown:
         raise TrainingError(
