@@ -7,6 +7,7 @@ module next to them on ``sys.path``.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import platform
 import subprocess
@@ -16,6 +17,10 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from orv_gym.atomic_files import atomic_write_text  # noqa: E402
 
 
 def load_average() -> list[float]:
@@ -69,3 +74,8 @@ def machine_info(**extra: Any) -> dict[str, Any]:
         "load_average_start": load_average(),
         **extra,
     }
+
+
+def write_json(path: Path, data: Any, allow_nan: bool = True) -> None:
+    """A results file: ``data`` as indented JSON, written atomically (orv_gym.atomic_files)."""
+    atomic_write_text(path, json.dumps(data, indent=2, allow_nan=allow_nan) + "\n")

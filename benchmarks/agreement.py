@@ -13,13 +13,12 @@ script records the measured values.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from orv_gym import simulation as S
+from orv_gym.atomic_files import atomic_write_text
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.params import SolverParams, preset
 from orv_gym.simulation import ArmTask, simulate_arm
@@ -82,12 +81,8 @@ def main() -> None:
         print(f"{valve}: halving substep {sensitivity[-1]['halved_max_substep_rel']:+.2e}, "
               f"tolerance {sensitivity[-1]['halved_tolerance_rel']:+.2e}, "
               f"dp_tr {sensitivity[-1]['halved_transition_pressure_rel']:+.2e} (relative IAE change)")
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=OUT.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump({"solver_params": vars(base) if hasattr(base, "__dict__") else str(base),
-                   "agreement": rows, "sensitivity": sensitivity}, fh, indent=2)
-    os.replace(tmp, OUT)
+    atomic_write_text(OUT, json.dumps({"solver_params": vars(base) if hasattr(base, "__dict__") else str(base),
+                                       "agreement": rows, "sensitivity": sensitivity}, indent=2))
     print(f"wrote {OUT}")
 
 

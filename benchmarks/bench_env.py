@@ -38,11 +38,8 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
-import os
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -362,17 +359,7 @@ def main(argv=None) -> int:
         "load_average_end": load_end,
         "wall_s": time.perf_counter() - started,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=args.out.name + ".", suffix=".tmp", dir=args.out.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(out, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, args.out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    common.write_json(args.out, out, allow_nan=False)
     print(f"\nwrote {args.out}")
     return 0
 

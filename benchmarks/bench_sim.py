@@ -58,7 +58,7 @@ if str(REPO) not in sys.path:
 import _common as common  # noqa: E402
 import numba  # noqa: E402
 import scipy  # noqa: E402
-from _common import load_average, source_fingerprint  # noqa: E402
+from _common import load_average, source_fingerprint, write_json  # noqa: E402
 from numba import njit  # noqa: E402
 
 from orv_gym.integrate.fast import FastIntegrator, advance  # noqa: E402
@@ -342,21 +342,6 @@ def grid(repeats: int) -> dict:
 # output
 
 
-def atomic_write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be read by others
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def verdict(us: float) -> str:
     return ("MET" if us <= TARGET_US_PER_STEP else "NOT MET") + f" ({us:.1f} us)"
 
@@ -496,7 +481,7 @@ def main(argv=None) -> int:
                                "numba's cache did not serve it")
 
     print_report(res)
-    atomic_write_json(args.out, res)
+    write_json(args.out, res)
     print(f"\nwrote {args.out}")
     return 0
 

@@ -64,12 +64,9 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
 import math
-import os
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -82,7 +79,7 @@ if str(REPO) not in sys.path:
 import _common as common  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numba  # noqa: E402
-from _common import load_average, source_fingerprint  # noqa: E402
+from _common import load_average, source_fingerprint, write_json  # noqa: E402
 
 import orv_gym  # noqa: E402,F401  (registers the ids)
 import orv_gym.envs.vector as V  # noqa: E402
@@ -482,21 +479,6 @@ def verdicts(env: dict) -> tuple[list[str], dict, list[str]]:
     return lines, met, notes
 
 
-def atomic_write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be read by others
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def print_report(res: dict) -> None:
     m = res["machine"]
     print(f"\nmachine: {m['cpu']}, {m['nproc']} cpus, {m['platform']}")
@@ -599,7 +581,7 @@ def main(argv=None) -> int:
                                "section 3) loaded the machine")
 
     print_report(res)
-    atomic_write_json(args.out, res)
+    write_json(args.out, res, allow_nan=False)
     print(f"\nwrote {args.out}")
     return 0
 

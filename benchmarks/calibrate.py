@@ -37,9 +37,7 @@ import itertools
 import json
 import math
 import multiprocessing as mp
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -49,6 +47,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from orv_gym.atomic_files import atomic_write_text  # noqa: E402
 from orv_gym.metrics import DIP_WINDOW_S, recruitment_events  # noqa: E402
 from orv_gym.params import ParameterError, preset  # noqa: E402
 from orv_gym.simulation import ArmTask, condition_grid, simulate_arm  # noqa: E402
@@ -326,20 +325,6 @@ def summarize_statuses(statuses: list[str]) -> str:
     return ", ".join(f"{k}: {v}" for k, v in counts.items()) + " (NOT all ok)"
 
 
-def atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be read by others
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def git_meta() -> dict:
     import subprocess
 
@@ -392,7 +377,7 @@ def main(argv=None) -> int:
         text += (f"\nNOTE: {n_default} rows match the current default (expected 2, one per valve): "
                  "the default lies outside the swept values.\n")
     print(text)
-    atomic_write(args.md, text)
+    atomic_write_text(args.md, text)
     payload = {
         "study_facts": list(STUDY_FACTS),
         "reference_case": dataclasses.asdict(ArmTask()),
@@ -401,7 +386,7 @@ def main(argv=None) -> int:
         "rows": results,
         "grid_window": windows,
     }
-    atomic_write(args.json, json.dumps(payload, indent=2, default=str) + "\n")
+    atomic_write_text(args.json, json.dumps(payload, indent=2, default=str) + "\n")
     print(f"wrote {args.md} and {args.json} in {wall:.1f} s")
     return 0
 

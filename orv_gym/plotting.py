@@ -38,6 +38,15 @@ def _figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **k
 # one simulation
 
 
+def _pressure_panel(ax, tr, supply_label: str) -> None:
+    """Supply and muscle pressures (kPa) of a trajectory."""
+    ax.plot(tr.time, tr.supply_pressure / 1e3, "k", label=supply_label)
+    for i in range(tr.muscle_pressures.shape[1]):
+        ax.plot(tr.time, tr.muscle_pressures[:, i] / 1e3, label=f"muscle {i + 1}")
+    ax.set_ylabel("pressure (kPa)")
+    ax.legend(loc="lower right")
+
+
 def plot_arm(result: RunResult, path: str | Path, title: str = "", rated_stroke_m: float | None = None) -> None:
     tr = result.trajectory
     t = tr.time
@@ -48,12 +57,7 @@ def plot_arm(result: RunResult, path: str | Path, title: str = "", rated_stroke_
     ax.set_ylabel("angle (deg)")
     ax.legend(loc="lower right")
     ax.set_title(title or f"{result.valve.upper()} ({result.solver} solver): IAE {result.metrics['iae']:.4g} rad s")
-    ax = axes[1]
-    ax.plot(t, tr.supply_pressure / 1e3, "k", label="supply")
-    for i in range(tr.muscle_pressures.shape[1]):
-        ax.plot(t, tr.muscle_pressures[:, i] / 1e3, label=f"muscle {i + 1}")
-    ax.set_ylabel("pressure (kPa)")
-    ax.legend(loc="lower right")
+    _pressure_panel(axes[1], tr, "supply")
     ax = axes[2]
     scale = 1e3
     for j in range(tr.spool.shape[1]):
@@ -80,11 +84,7 @@ def plot_bench(result: RunResult, path: str | Path) -> None:
     t = tr.time
     fig, axes = _figure(3, 1, figsize=(8, 8), sharex=True)
     ax = axes[0]
-    ax.plot(t, tr.supply_pressure / 1e3, "k", label="source")
-    for i in range(tr.muscle_pressures.shape[1]):
-        ax.plot(t, tr.muscle_pressures[:, i] / 1e3, label=f"muscle {i + 1}")
-    ax.set_ylabel("pressure (kPa)")
-    ax.legend(loc="lower right")
+    _pressure_panel(ax, tr, "source")
     ax.set_title(f"Bench validation: constant-speed ORV spool ({result.solver} solver)")
     axes[1].plot(t, tr.spool[:, 0] * 1e3)
     axes[1].set_ylabel("spool (mm)")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,25 +110,18 @@ def simulate_arm(
         raise ParameterError(
             f"ArmTask.period_s + hold_s = {task.duration_s!r} s is shorter than two control periods of {dt!r} s"
         )
-    T = steps + 1
-    out = _allocate(T, n, ns, y.shape[0])
+    out = _allocate(steps + 1, n, ns, y.shape[0])
     spool = L.state_slices(n, ns)["spool"]
     pressures = np.zeros(n)
     u = np.zeros(ns)
-    status = 0
-    started = _time.perf_counter()
-    last = 0
-    for i in range(T):
-        t = i * dt
+
+    def sample(i: int, t: float) -> None:
         supply = muscle_pressures(y, packed, pressures)
         k, priming = ctrl.command(t, y[0], supply, pressures, u)
         _record(out, i, t, y, quad, supply, pressures, u, k, priming, task, spool)
-        last = i
-        if i == steps or status != 0:
-            break
-        status = integrator.advance(y, quad, u, dt)
-    wall = _time.perf_counter() - started
-    traj = _trim(out, last + 1)
+
+    samples, status, wall = _run(steps, dt, integrator, y, quad, u, sample)
+    traj = _trim(out, samples)
     t_end = min(task.period_s, traj.time[-1])
     i_end = int(np.searchsorted(traj.time, t_end + 1e-12) - 1)
     metrics = M.tracking_metrics(
@@ -139,6 +133,25 @@ def simulate_arm(
         trajectory=traj, metrics=metrics, valve=plant.valve_type, solver=solver,
         status=L.STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
     )
+
+
+def _run(steps: int, dt: float, integrator, y: np.ndarray, quad: np.ndarray, u: np.ndarray,
+         sample: Callable[[int, float], None]) -> tuple[int, int, float]:
+    """The control loop: ``sample(i, t)`` at every control instant (it records and sets ``u``), then one
+    control period of the plant; it stops after instant ``steps`` or the first failure.
+
+    Returns (samples taken, status, wall time in s).
+    """
+    status = L.STATUS_OK
+    taken = 0
+    started = _time.perf_counter()
+    for i in range(steps + 1):
+        sample(i, i * dt)
+        taken = i + 1
+        if i == steps or status != L.STATUS_OK:
+            break
+        status = integrator.advance(y, quad, u, dt)
+    return taken, status, _time.perf_counter() - started
 
 
 def _allocate(T: int, n: int, ns: int, N: int) -> dict:
@@ -209,18 +222,13 @@ def simulate_bench(
     spool = L.state_slices(n, ns)["spool"]
     pressures = np.zeros(n)
     u = np.zeros(ns)
-    status = 0
-    last = 0
-    started = _time.perf_counter()
-    for i in range(steps + 1):
+
+    def sample(i: int, t: float) -> None:
         supply = muscle_pressures(y, packed, pressures)
-        _record(out, i, i * dt, y, quad, supply, pressures, u, 0, 0, None, spool)
-        last = i
-        if i == steps or status != 0:
-            break
-        status = integrator.advance(y, quad, u, dt)
-    wall = _time.perf_counter() - started
-    traj = _trim(out, last + 1)
+        _record(out, i, t, y, quad, supply, pressures, u, 0, 0, None, spool)
+
+    samples, status, wall = _run(steps, dt, integrator, y, quad, u, sample)
+    traj = _trim(out, samples)
     p_m = traj.muscle_pressures
     metrics = {
         "supply_min_kpa": float(traj.supply_pressure.min() / 1e3),

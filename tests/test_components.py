@@ -130,13 +130,15 @@ def muscle_flows(y, p, u) -> np.ndarray:
 # 1. muscle
 
 
-def test_active_area_is_dv_dx():
+@pytest.mark.parametrize("function, derivative", [(volume, active_area), (active_area, active_area_slope)],
+                         ids=["active_area_is_dv_dx", "active_area_slope_is_da_dx"])
+def test_muscle_derivatives_match_finite_differences(function, derivative):
     mu = MuscleParams()
     args = muscle_args(mu)
     h = 1e-6 * mu.rest_length_m
     for x in valid_contractions(mu):
-        fd = central_difference(lambda z: volume(z, *args), x, h)
-        assert active_area(x, *args) == pytest.approx(fd, rel=1e-6)
+        fd = central_difference(lambda z: function(z, *args), x, h)
+        assert derivative(x, *args) == pytest.approx(fd, rel=1e-6)
 
 
 def test_active_area_matches_tondu_formula():
@@ -151,15 +153,6 @@ def test_active_area_matches_tondu_formula():
         assert volume(x, l0, r0, a, b) == pytest.approx(
             math.pi * r0**2 * l0 * (b * z - a / 3.0 * z**3), rel=1e-12
         )
-
-
-def test_active_area_slope_is_da_dx():
-    mu = MuscleParams()
-    args = muscle_args(mu)
-    h = 1e-6 * mu.rest_length_m
-    for x in valid_contractions(mu):
-        fd = central_difference(lambda z: active_area(z, *args), x, h)
-        assert active_area_slope(x, *args) == pytest.approx(fd, rel=1e-6)
 
 
 def test_window_ends_volume_and_area_vanish():

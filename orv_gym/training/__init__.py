@@ -19,25 +19,12 @@ model), :mod:`.run` (train, resume, learn).
 
 from ..algorithms import algorithms, is_off_policy
 from .callbacks import AtomicCheckpointCallback, SaveBestModel, make_callbacks, save_model
-from .config import (
-    HYPERPARAMS_FILE,
-    RunConfig,
-    TrainingError,
-    algorithm,
-    check_algo_kwargs,
-    constructor_kwargs,
-    default_eval_conditions,
-    library_versions,
-    load_hyperparams,
-    parse_env_kwargs,
-    wall_clock,
-)
+from .config import HYPERPARAMS_FILE, RunConfig, TrainingError, algorithm, load_hyperparams, parse_env_kwargs
 from .envs import FixedConditions, build_envs, make_vec_env
 from .run import learn, resolve_config, resume, train
 
 __all__ = [
     "HYPERPARAMS_FILE", "AtomicCheckpointCallback", "FixedConditions", "RunConfig", "SaveBestModel", "TrainingError",
-    "algorithm", "algorithms", "build_envs", "check_algo_kwargs", "constructor_kwargs", "default_eval_conditions",
-    "is_off_policy", "learn", "library_versions", "load_hyperparams", "make_callbacks", "make_vec_env",
-    "parse_env_kwargs", "resolve_config", "resume", "save_model", "train", "wall_clock",
+    "algorithm", "algorithms", "build_envs", "is_off_policy", "learn", "load_hyperparams", "make_callbacks",
+    "make_vec_env", "parse_env_kwargs", "resolve_config", "resume", "save_model", "train",
 ]
