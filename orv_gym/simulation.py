@@ -110,10 +110,7 @@ def simulate_arm(
         raise ParameterError(
             f"ArmTask.period_s + hold_s = {task.duration_s!r} s is shorter than two control periods of {dt!r} s"
         )
-    out = _allocate(steps + 1, n, ns, y.shape[0])
-    spool = L.state_slices(n, ns)["spool"]
-    pressures = np.zeros(n)
-    u = np.zeros(ns)
+    out, spool, pressures, u = _buffers(steps + 1, n, ns, y.shape[0])
 
     def sample(i: int, t: float) -> None:
         supply = muscle_pressures(y, packed, pressures)
@@ -152,6 +149,11 @@ def _run(steps: int, dt: float, integrator, y: np.ndarray, quad: np.ndarray, u: 
             break
         status = integrator.advance(y, quad, u, dt)
     return taken, status, _time.perf_counter() - started
+
+
+def _buffers(T: int, n: int, ns: int, N: int) -> tuple[dict, slice, np.ndarray, np.ndarray]:
+    """(the samples of ``T`` instants, the spools' slice of the state, muscle pressures, valve inputs)."""
+    return _allocate(T, n, ns, N), L.state_slices(n, ns)["spool"], np.zeros(n), np.zeros(ns)
 
 
 def _allocate(T: int, n: int, ns: int, N: int) -> dict:
@@ -218,10 +220,7 @@ def simulate_bench(
     quad = np.zeros(L.N_QUAD)
     n, ns = params.n_units, params.n_spools
     steps = int(round(task.duration_s(params) / dt))
-    out = _allocate(steps + 1, n, ns, y.shape[0])
-    spool = L.state_slices(n, ns)["spool"]
-    pressures = np.zeros(n)
-    u = np.zeros(ns)
+    out, spool, pressures, u = _buffers(steps + 1, n, ns, y.shape[0])
 
     def sample(i: int, t: float) -> None:
         supply = muscle_pressures(y, packed, pressures)

@@ -12,7 +12,7 @@ COMMON = """
     de-slacking, spool valves with hysteresis and end stops, accumulator,
     motor-pump and relief valve) is `docs/model.md`; it is integrated at full
     fidelity every `control_dt` (1 ms) by the same compiled solver that
-    `python -m orv_gym.simulate` uses.
+    `orv-simulate` uses.
 
     ## Action Space
 
