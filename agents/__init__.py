@@ -1,0 +1,1 @@
+"""Scripts-side helpers kept importable from a checkout: ``from agents.baseline import BaselinePolicy``."""

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orv_gym import simulation as S
+from orv_gym import simulation
 from orv_gym.atomic_files import atomic_write_text
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.params import SolverParams, preset
@@ -30,17 +30,17 @@ def substeps_per_step(params, task, solver_params=None):
     """Run the fast path once, counting substeps (through the integrator factory)."""
     solver_params = solver_params or SolverParams()
     made = {}
-    original = S.make_integrator
+    original = simulation.make_integrator
 
     def counting(packed, solver, sp):
         made["integrator"] = FastIntegrator(packed, sp.substeps, sp.tolerance)
         return made["integrator"]
 
-    S.make_integrator = counting
+    simulation.make_integrator = counting
     try:
         result = simulate_arm(params, task, solver_params=solver_params)
     finally:
-        S.make_integrator = original
+        simulation.make_integrator = original
     return result, made["integrator"].substeps_taken / (len(result.trajectory.time) - 1)
 
 

@@ -53,8 +53,11 @@ class BaselinePolicy:
         self._models: dict[float, np.ndarray] = {}
         self._u = np.zeros(self.n_spools)
         self._pressures = np.zeros(self.n_units)
-        self.obs_layout = ObservationLayout(self.n_units, self.n_spools, self.n_preview)
-        self.obs_size = self.obs_layout.size
+        layout_ = self.obs_layout = ObservationLayout(self.n_units, self.n_spools, self.n_preview)
+        self.obs_size = layout_.size
+        # the entries the controller reads, resolved once
+        self._i_angle, self._i_task, self._i_supply = layout_.angle, layout_.task.start, layout_.supply
+        self._i_phase, self._pressures_in = layout_.phase, layout_.pressures
 
     @classmethod
     def from_env(cls, env: Any) -> BaselinePolicy:
@@ -113,8 +116,7 @@ class BaselinePolicy:
                 state[starts] = fresh
         actions = np.zeros((batch, self.n_spools), dtype=np.float32)
         supply_scale = self.nominal.power.precharge_pressure_pa
-        ol = self.obs_layout
-        i_task = ol.task.start
+        i_task = self._i_task
         for b in range(batch):
             o = obs[b]
             initial = o[i_task] * kernel.ANGLE_SCALE
@@ -123,10 +125,10 @@ class BaselinePolicy:
             mass = o[i_task + 3] * kernel.MASS_SCALE
             cp = self._settings
             cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD] = initial, rise, period
-            t = o[ol.phase] * period
-            angle = o[ol.angle] * kernel.ANGLE_SCALE
-            supply = o[ol.supply] * supply_scale
-            self._pressures[:] = o[ol.pressures] * supply_scale
+            t = o[self._i_phase] * period
+            angle = o[self._i_angle] * kernel.ANGLE_SCALE
+            supply = o[self._i_supply] * supply_scale
+            self._pressures[:] = o[self._pressures_in] * supply_scale
             baseline_command(t, angle, supply, self._pressures, cp, self._model(mass), state[b], self._u)
             actions[b] = 2.0 * (self._u - self.u_lo) / (self.u_hi - self.u_lo) - 1.0
         if single:

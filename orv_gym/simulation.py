@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import metrics as M
+from . import metrics
 from .controller import BaselineController
 from .integrate.fast import FastIntegrator
 from .integrate.reference import ReferenceIntegrator
@@ -121,13 +121,13 @@ def simulate_arm(
     traj = _trim(out, samples)
     t_end = min(task.period_s, traj.time[-1])
     i_end = int(np.searchsorted(traj.time, t_end + 1e-12) - 1)
-    metrics = M.tracking_metrics(
+    scores = metrics.tracking_metrics(
         traj.time, traj.reference, traj.angle, traj.recruitment,
         traj.quad[i_end, L.QD_WORK], traj.quad[i_end, L.QD_E_IN], t_end,
     )
-    metrics["energy_supply_j"] = float(traj.quad[i_end, L.QD_E_SUPPLY])
+    scores["energy_supply_j"] = float(traj.quad[i_end, L.QD_E_SUPPLY])
     return RunResult(
-        trajectory=traj, metrics=metrics, valve=plant.valve_type, solver=solver,
+        trajectory=traj, metrics=scores, valve=plant.valve_type, solver=solver,
         status=L.STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
     )
 
@@ -229,7 +229,7 @@ def simulate_bench(
     samples, status, wall = _run(steps, dt, integrator, y, quad, u, sample)
     traj = _trim(out, samples)
     p_m = traj.muscle_pressures
-    metrics = {
+    scores = {
         "supply_min_kpa": float(traj.supply_pressure.min() / 1e3),
         "final_pressures_kpa": [float(v / 1e3) for v in p_m[-1]],
         "first_pressurized_s": [
@@ -238,6 +238,6 @@ def simulate_bench(
         ],
     }
     return RunResult(
-        trajectory=traj, metrics=metrics, valve="orv", solver=solver,
+        trajectory=traj, metrics=scores, valve="orv", solver=solver,
         status=L.STATUS_NAMES.get(status, str(status)), wall_time_s=wall, sim_time_s=float(traj.time[-1]),
     )

@@ -13,6 +13,9 @@ Sections, in spec order:
 
 Every expected value is computed here from the spec's formula, never by calling
 the function under test a second time.
+
+Longer than 600 lines on purpose: one section per component in the spec's
+order, so a reader checks the model against the spec in one file.
 """
 
 from __future__ import annotations

@@ -8,6 +8,11 @@ randomization, the baseline as a policy (agreement with ``simulate_arm``),
 
 Everything runs in-process on short or default-length (500 step, ~0.2 s)
 episodes; the whole module takes well under a minute on a 2-core machine.
+
+Longer than 600 lines on purpose: it is the one place that checks the
+environments' public contract end to end, section by section; splitting it
+would scatter that contract (the faults, the batched envs and bad input have
+their own modules).
 """
 
 from __future__ import annotations

@@ -4,6 +4,9 @@ Every episode here runs the study's baseline underneath (residual mode, zero
 residual) at the reference rise of 20 deg with the heavy (2.2 kg) or the light
 (1.8 kg) tip mass, unless a test says otherwise. One such episode takes a few
 tens of milliseconds, so the whole module runs in seconds.
+
+Slightly over 600 lines on purpose: every named scenario's effect, its
+bookkeeping and the refusals of bad specs belong to the one faults module.
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ checks the two agree. The scales (``ANGLE_SCALE``, ...) live with the kernel.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class ObservationLayout:
     def _sizes(self) -> dict[str, int]:
         return {"1": 1, "preview": self.n_preview, "units": self.n_units, "spools": self.n_spools}
 
-    @property
+    @cached_property
     def slices(self) -> dict[str, slice]:
         """Every field as a slice, in observation order."""
         sizes, out, i = self._sizes(), {}, 0

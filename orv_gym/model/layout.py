@@ -15,6 +15,10 @@ State vector (``n`` muscles, ``ns`` spools: 1 for the ORV, ``n`` for the MVS)::
 
 Quadratures (metrics and conservation ledgers) live in a separate vector,
 integrated alongside by the same solver, because they never feed back.
+
+Every module imports this one as ``L`` (``from ..model import layout as L``):
+the one short alias the package keeps, because the compiled code indexes the
+vectors on nearly every line (``p[L.P_K]``, ``y[L.Y_FLUID0 + i]``).
 """
 
 from __future__ import annotations
