@@ -13,13 +13,12 @@ script records the measured values.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from orv_gym import simulation as S
+from orv_gym import simulation
+from orv_gym.atomic_files import atomic_write_text
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.params import SolverParams, preset
 from orv_gym.simulation import ArmTask, simulate_arm
@@ -27,20 +26,21 @@ from orv_gym.simulation import ArmTask, simulate_arm
 OUT = Path(__file__).parent / "results" / "agreement.json"
 
 
-def substeps_per_step(params, task, solver_params=SolverParams()):
+def substeps_per_step(params, task, solver_params=None):
     """Run the fast path once, counting substeps (through the integrator factory)."""
+    solver_params = solver_params or SolverParams()
     made = {}
-    original = S.make_integrator
+    original = simulation.make_integrator
 
     def counting(packed, solver, sp):
         made["integrator"] = FastIntegrator(packed, sp.substeps, sp.tolerance)
         return made["integrator"]
 
-    S.make_integrator = counting
+    simulation.make_integrator = counting
     try:
         result = simulate_arm(params, task, solver_params=solver_params)
     finally:
-        S.make_integrator = original
+        simulation.make_integrator = original
     return result, made["integrator"].substeps_taken / (len(result.trajectory.time) - 1)
 
 
@@ -81,12 +81,8 @@ def main() -> None:
         print(f"{valve}: halving substep {sensitivity[-1]['halved_max_substep_rel']:+.2e}, "
               f"tolerance {sensitivity[-1]['halved_tolerance_rel']:+.2e}, "
               f"dp_tr {sensitivity[-1]['halved_transition_pressure_rel']:+.2e} (relative IAE change)")
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=OUT.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump({"solver_params": vars(base) if hasattr(base, "__dict__") else str(base),
-                   "agreement": rows, "sensitivity": sensitivity}, fh, indent=2)
-    os.replace(tmp, OUT)
+    atomic_write_text(OUT, json.dumps({"solver_params": vars(base) if hasattr(base, "__dict__") else str(base),
+                                       "agreement": rows, "sensitivity": sensitivity}, indent=2))
     print(f"wrote {OUT}")
 
 

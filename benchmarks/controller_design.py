@@ -32,14 +32,8 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from orv_gym.params import ControllerParams, preset  # noqa: E402
-from orv_gym.simulation import (  # noqa: E402
-    BENCHMARK_MASSES_KG,
-    KTH_SWEEP,
-    PAPER_RISES_DEG,
-    ArmTask,
-    condition_grid,
-    simulate_arm,
-)
+from orv_gym.simulation import simulate_arm  # noqa: E402
+from orv_gym.tasks import BENCHMARK_MASSES_KG, KTH_SWEEP, PAPER_RISES_DEG, ArmTask, condition_grid  # noqa: E402
 
 RESULTS = REPO / "benchmarks" / "results"
 OFF = 1e15  # a referral drop so large that the referral factor is 1

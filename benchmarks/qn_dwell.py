@@ -26,7 +26,8 @@ from orv_gym.metrics import recruitment_events  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
 from orv_gym.model.muscle import volume  # noqa: E402
 from orv_gym.params import LPM, ControllerParams, preset  # noqa: E402
-from orv_gym.simulation import QN_SWEEP_LPM, ArmTask, simulate_arm  # noqa: E402
+from orv_gym.simulation import simulate_arm  # noqa: E402
+from orv_gym.tasks import QN_SWEEP_LPM, ArmTask  # noqa: E402
 
 RESULTS = REPO / "benchmarks" / "results"
 

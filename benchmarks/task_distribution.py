@@ -29,7 +29,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 import orv_gym  # noqa: E402,F401  (registers the ids)
-from orv_gym.simulation import (  # noqa: E402
+from orv_gym.tasks import (  # noqa: E402
     BENCHMARK_MASS_RANGE_KG,
     BENCHMARK_MASSES_KG,
     PAPER_MASSES_KG,

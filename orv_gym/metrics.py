@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 DIP_WINDOW_S = 0.15
+TAUT_PRESSURE_PA = 1.0e3  # a muscle above this pressure has de-slacked (the dwell ends)
 
 
 def _window(time: np.ndarray, t_end: float) -> np.ndarray:
@@ -76,9 +77,6 @@ def tracking_metrics(time, reference, angle, recruitment, work_j, energy_in_j, t
 # --------------------------------------------------------------------------
 # Recruitment fidelity: what happens to the recruited muscle and the arm after recruitment
 
-TAUT_PRESSURE_PA = 1.0e3  # a muscle reading above this is taut (a slack muscle reads 0)
-
-
 def _first_recruitment(time, recruitment, t_end: float) -> int | None:
     events = [i for i in recruitment_events(time, recruitment) if time[i] <= t_end + 1e-12]
     return events[0] if events else None
@@ -121,11 +119,15 @@ def late_error_deg(time, reference, angle, recruitment, t_end: float) -> float |
     return math.degrees(float(np.max(np.abs(reference[mask] - angle[mask]))))
 
 
-def recruitment_dwell_s(time, recruitment, pressures, t_end: float = math.inf) -> float | None:
-    """Time from the first recruitment until the recruited muscle is taut; 0 if it already was."""
-    i = _first_recruitment(time, recruitment, t_end)
-    if i is None:
+def dwell_s(time: np.ndarray, recruitment: np.ndarray, pressures: np.ndarray) -> float | None:
+    """Time from the first recruitment until the newly recruited muscle is taut (> 1 kPa); 0 if it already was.
+
+    None if nothing was recruited, or the recruited muscle never turned taut.
+    """
+    events = recruitment_events(time, recruitment)
+    if not events:
         return None
+    i = events[0]
     unit = int(recruitment[i]) - 1
     if unit >= pressures.shape[1]:
         return None
@@ -138,5 +140,5 @@ def recruitment_metrics(time, reference, angle, recruitment, pressures, t_end: f
     return {
         "reslack_count": reslack_count(time, recruitment, pressures, t_end),
         "late_error_deg": late_error_deg(time, reference, angle, recruitment, t_end),
-        "dwell_s": recruitment_dwell_s(time, recruitment, pressures),
+        "dwell_s": dwell_s(time, recruitment, pressures),
     }

@@ -13,6 +13,9 @@ Sections, in spec order:
 
 Every expected value is computed here from the spec's formula, never by calling
 the function under test a second time.
+
+Longer than 600 lines on purpose: one section per component in the spec's
+order, so a reader checks the model against the spec in one file.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import bundle_volume
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,8 +33,8 @@ from orv_gym.model.initial import initial_state
 from orv_gym.model.muscle import (
     active_area,
     active_area_slope,
-    free_contraction,
     fluid_volume_at_pressure,
+    free_contraction,
     pressure,
     volume,
 )
@@ -56,13 +60,6 @@ def valid_contractions(mu: MuscleParams, margin: float = 0.02, count: int = 9) -
 
 def central_difference(f, x: float, h: float) -> float:
     return (f(x + h) - f(x - h)) / (2.0 * h)
-
-
-def bundle_volume(params: SystemParams, angle: float) -> tuple[float, float]:
-    """(V(x_b), A_eff(x_b)) at arm angle ``angle`` (x_b = x_b0 + r_p theta)."""
-    xb = params.arm.bundle_offset_m + params.arm.lever_m * angle
-    args = muscle_args(params.muscle)
-    return volume(xb, *args), active_area(xb, *args)
 
 
 def gas_volume_for(params: SystemParams, supply_pa: float) -> float:
@@ -136,13 +133,15 @@ def muscle_flows(y, p, u) -> np.ndarray:
 # 1. muscle
 
 
-def test_active_area_is_dv_dx():
+@pytest.mark.parametrize("function, derivative", [(volume, active_area), (active_area, active_area_slope)],
+                         ids=["active_area_is_dv_dx", "active_area_slope_is_da_dx"])
+def test_muscle_derivatives_match_finite_differences(function, derivative):
     mu = MuscleParams()
     args = muscle_args(mu)
     h = 1e-6 * mu.rest_length_m
     for x in valid_contractions(mu):
-        fd = central_difference(lambda z: volume(z, *args), x, h)
-        assert active_area(x, *args) == pytest.approx(fd, rel=1e-6)
+        fd = central_difference(lambda z: function(z, *args), x, h)
+        assert derivative(x, *args) == pytest.approx(fd, rel=1e-6)
 
 
 def test_active_area_matches_tondu_formula():
@@ -157,15 +156,6 @@ def test_active_area_matches_tondu_formula():
         assert volume(x, l0, r0, a, b) == pytest.approx(
             math.pi * r0**2 * l0 * (b * z - a / 3.0 * z**3), rel=1e-12
         )
-
-
-def test_active_area_slope_is_da_dx():
-    mu = MuscleParams()
-    args = muscle_args(mu)
-    h = 1e-6 * mu.rest_length_m
-    for x in valid_contractions(mu):
-        fd = central_difference(lambda z: active_area(z, *args), x, h)
-        assert active_area_slope(x, *args) == pytest.approx(fd, rel=1e-6)
 
 
 def test_window_ends_volume_and_area_vanish():
@@ -364,8 +354,8 @@ def test_orv_opening_derivatives_match_finite_difference(n):
             continue
         for k in range(n):
             sup, dsup, ven, dven = orv_port_openings(s, k, W)
-            fd_sup = central_difference(lambda z: orv_port_openings(z, k, W)[0], s, h)
-            fd_ven = central_difference(lambda z: orv_port_openings(z, k, W)[2], s, h)
+            fd_sup = central_difference(lambda z, k=k: orv_port_openings(z, k, W)[0], s, h)
+            fd_ven = central_difference(lambda z, k=k: orv_port_openings(z, k, W)[2], s, h)
             assert dsup == pytest.approx(fd_sup, abs=1e-6)
             assert dven == pytest.approx(fd_ven, abs=1e-6)
 
@@ -684,7 +674,7 @@ def test_supply_pressure_slope_matches_finite_difference():
     for absolute in (True, False):
         for vg in (2.5e-4, 3.5e-4, 3.8e-4, 4.5e-4):
             h = 1e-6 * vg
-            fd = central_difference(lambda v: supply_pressure(v, psi, vsi, patm, absolute), vg, h)
+            fd = central_difference(lambda v, absolute=absolute: supply_pressure(v, psi, vsi, patm, absolute), vg, h)
             assert supply_pressure_slope(vg, psi, vsi, patm, absolute) == pytest.approx(fd, rel=1e-6)
 
 

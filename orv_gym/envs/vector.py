@@ -17,14 +17,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit
 
+from ..model.layout import STATUS_NAMES
 from . import kernel as K
-from .base import STATUS_TEXT, THRESHOLD_KTH_MIN, MuscleArmEnv
+from .base import THRESHOLD_KTH_MIN, MuscleArmEnv
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
@@ -112,7 +112,7 @@ class MuscleArmVectorEnv(VectorEnv):
             options = dict(options)
             mask = np.asarray(options.pop("reset_mask"), dtype=bool)
         infos: dict[str, Any] = {}
-        for i, env in enumerate(self.envs):
+        for i in range(len(self.envs)):
             if mask is not None and not mask[i]:
                 continue
             obs, info = self._reset_one(i, seed=seeds[i], options=options)
@@ -167,7 +167,8 @@ class MuscleArmVectorEnv(VectorEnv):
                 reset_infos.append((int(i), info))
                 active[i] = False
         elif self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._autoreset):
-            raise RuntimeError(f"sub-env(s) {np.nonzero(self._autoreset)[0].tolist()} need a reset (autoreset disabled)")
+            waiting = np.nonzero(self._autoreset)[0].tolist()
+            raise RuntimeError(f"sub-env(s) {waiting} need a reset (autoreset disabled)")
         for i, env in enumerate(self.envs):
             if not active[i]:
                 continue
@@ -238,7 +239,7 @@ class MuscleArmVectorEnv(VectorEnv):
             "energy_in_j": sig[:, K.SIG_E_IN].copy(),
             "energy_supply_j": sig[:, K.SIG_E_SUPPLY].copy(),
             "control_steps": sig[:, K.SIG_CONTROL_STEPS].astype(np.int64),
-            "status": np.array([STATUS_TEXT[int(s)] for s in self._status], dtype=object),
+            "status": np.array([STATUS_NAMES[int(s)] for s in self._status], dtype=object),
         }
         infos: dict[str, Any] = {}
         for key, value in values.items():
