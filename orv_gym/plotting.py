@@ -100,7 +100,7 @@ def plot_bench(result: RunResult, path: str | Path) -> None:
 
 
 def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str) -> None:
-    fig, axes = _figure(3, 1, figsize=(8, 8.5), sharex=True)
+    fig, axes = _figure(4, 1, figsize=(8, 10.5), sharex=True)
     drawn_ref = False
     for i, tr in enumerate(trajectories):
         lab = f"{tr['policy']} {tr['valve'].upper()}"
@@ -112,13 +112,17 @@ def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str
         axes[0].plot(tr["time"], np.degrees(tr["angle"]), color=f"C{i % 10}", lw=1.1, label=lab)
         axes[1].plot(tr["time"], np.degrees(tr["reference"] - tr["angle"]), color=f"C{i % 10}", lw=1.1)
         axes[2].step(tr["time"], tr["recruitment"] + 0.03 * i, where="post", color=f"C{i % 10}", lw=1.1)
+        pressures = np.asarray(tr["muscle_pressures"])
+        if pressures.ndim == 2 and pressures.shape[1] > 1:
+            axes[3].plot(tr["time"], pressures[:, 1] / 1e3, color=f"C{i % 10}", lw=1.1)
     axes[0].set_ylabel("angle (deg)")
     axes[0].legend(fontsize=7, loc="lower right")
     axes[0].set_title(title)
     axes[1].set_ylabel("error ref - angle (deg)")
     axes[1].axhline(0, color="0.6", lw=0.8)
     axes[2].set_ylabel("recruitment state")
-    axes[2].set_xlabel("time (s)")
+    axes[3].set_ylabel("muscle 2 pressure (kPa)")
+    axes[3].set_xlabel("time (s)")
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
 
@@ -152,7 +156,7 @@ def plot_iae_heatmaps(rows: Sequence[dict], path: str | Path) -> bool:
 
 
 def plot_vs_kth(rows: Sequence[dict], path: str | Path) -> bool:
-    base = [r for r in rows if r["kind"] == "baseline"]
+    base = [r for r in rows if r["kind"] == "baseline" and r.get("controller", "corrected") == "corrected"]
     kths = sorted({r["kth"] for r in base})
     if len(kths) < 2:
         return False

@@ -27,7 +27,7 @@ from pathlib import Path
 from .. import evaluation
 from ..atomic_files import atomic_write_text
 from ..envs.faults import NAMED_SCENARIOS
-from ..params import LPM
+from ..params import CONTROLLER_LAWS, LPM
 from ..plotting import write_plots
 from ..tasks import KTH_SWEEP, QN_SWEEP_LPM
 
@@ -59,8 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policies", default="baseline",
-                   help="comma list: baseline, baseline:kth=K, run folders or model .zip files (default baseline); "
-                        "the k_th = 1 baseline is always added as the reference of the ratios")
+                   help="comma list: baseline, baseline:kth=K, baseline:controller=study[,kth=K] (the study's "
+                        "printed law; default the corrected law), run folders or model .zip files (default "
+                        "baseline); the corrected k_th = 1 baseline is always added as the reference of the ratios")
     p.add_argument("--valves", default="orv,mvs", help="comma list of orv, mvs (default both)")
     p.add_argument("--grid", choices=sorted(evaluation.GRIDS), default="paper",
                    help="reference: 20 deg / 2.2 kg; paper: 6 rises x 4 masses (default); fine: 11 x 7")
@@ -80,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list of fault scenarios (orv_gym.envs.faults.NAMED_SCENARIOS, e.g. "
                         "burst_unit1,burst_unit1_noskip) to run every policy on as well; 'skip' variants let the "
                         "MVS baseline take the failed unit out of its order, the ORV cannot")
-    p.add_argument("--study", choices=["paper"], help="paper: the study's parametric studies with the baseline")
+    p.add_argument("--study", choices=["paper"],
+                   help="paper: the study's parametric studies with the baseline, both controller laws")
     p.add_argument("--docs", default="docs",
                    help="with --study: folder for reproduction.md and figures/ (default docs)")
     p.add_argument("--no-progress", action="store_true", help="no progress counter on stderr")
@@ -115,17 +117,21 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
         parser.error("--study paper runs the baseline controller only; give no trained models with it")
     baselines = [s for s in specs if s.kind == "baseline"]
     learned = [s for s in specs if s.kind == "learned"]
-    kth_values = set()
+    # (controller law, k_th) of every baseline; --study paper runs both laws
+    pairs: set[tuple[str, float]] = set()
+    laws = CONTROLLER_LAWS if study else None
     for s in baselines:
-        if s.kth == 1.0 and kths:
-            kth_values.update(kths)  # plain `baseline` expands to every --kth value
-        else:
-            kth_values.add(s.kth)
-    if 1.0 not in kth_values:
-        notes.append("added the k_th = 1 baseline: it is the reference of the IAE ratios")
-    kth_values.add(1.0)
+        for law in laws or (s.controller,):
+            if s.kth == 1.0 and kths:
+                pairs.update((law, k) for k in kths)  # plain `baseline` expands to every --kth value
+            else:
+                pairs.add((law, s.kth))
+    if ("corrected", 1.0) not in pairs:
+        notes.append("added the k_th = 1 baseline (corrected law): it is the reference of the IAE ratios")
+    pairs.add(("corrected", 1.0))
     try:
-        baselines = [evaluation.baseline_spec(k) for k in sorted(kth_values, reverse=True)]
+        baselines = [evaluation.baseline_spec(k, law) for law, k in
+                     sorted(pairs, key=lambda p: (CONTROLLER_LAWS.index(p[0]), -p[1]))]
     except evaluation.EvaluationError as exc:
         parser.error(f"--kth: {exc}")
     specs = evaluation.unique_labels(baselines + learned)
@@ -185,11 +191,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     extra = []
     if study:
         ref = evaluation.Condition(*evaluation.REFERENCE_CONDITION)
-        base = evaluation.baseline_spec(1.0)
-        for q in QN_SWEEP_LPM:
-            jobs += evaluation.make_jobs([(base, valves)], [ref], episodes=args.episodes, seed=args.seed, workers=1,
-                                experiment="qn_sweep", env_extra={"overrides": {"valve.nominal_flow_m3_s": q * LPM}},
-                                trajectories_for=[ref])
+        for base in (evaluation.baseline_spec(1.0, law) for law in CONTROLLER_LAWS):
+            for q in QN_SWEEP_LPM:
+                jobs += evaluation.make_jobs(
+                    [(base, valves)], [ref], episodes=args.episodes, seed=args.seed, workers=1,
+                    experiment="qn_sweep", env_extra={"overrides": {"valve.nominal_flow_m3_s": q * LPM}},
+                    trajectories_for=[ref] if base.controller == "corrected" else [],
+                )
         if "orv" in valves:
             extra.append((evaluation.run_bench, ()))
     results, extra_results = evaluation.run_jobs(jobs, workers=args.workers, progress=show, extra=extra)

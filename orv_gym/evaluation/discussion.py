@@ -19,7 +19,8 @@ from .rows import is_reference_row, mean_of
 
 def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | None], kths: Sequence[float],
                bench: dict[str, Any] | None, mean_o: float | None, mean_m: float | None,
-               diffs: Sequence[float]) -> list[str]:
+               diffs: Sequence[float], law_grid: Sequence[dict] = (),
+               law_refs: dict[tuple[str, str], dict] | None = None) -> list[str]:
     """The report's closing bullets: where our numbers agree with the study's findings and where they do not."""
     text = []
     o, m = refs.get("orv"), refs.get("mvs")
@@ -31,20 +32,39 @@ def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | 
             "so it is not an independent confirmation."
         )
         text.append(
-            f"* **Dip at recruitment.** The MVS dips {fmt(m['dip_deg'], '.2f')} deg, as the study's about 2 deg "
-            f"(again a calibrated quantity: dp_N = 3.5 MPa was chosen for it). The ORV dips only "
-            f"{fmt(o['dip_deg'], '.2f')} deg: the gap the calibration states (0.77 vs about 2 deg). In our ORV, "
-            "the shared spool chamber lets muscle 1's fluid cross-flow into the slack muscle 2 when port 2 opens, "
-            "and with the `min` cross-flow rule no variant that keeps cross-flow reaches 2 deg (`max` gives "
-            "0.26 deg with a 6.4 deg overshoot; only `none`, the MVS in ORV clothing, gives 2 deg). We keep the gap "
-            "rather than tune it away."
+            f"* **Dip at recruitment.** The ORV dips {fmt(o['dip_deg'], '.2f')} deg, the study's about 2 deg (its "
+            "reference-case run is the ORV's). This is a calibrated quantity: the valve flow coefficient (dp_N = "
+            "40 MPa at Q_N = 63 l/min) was fitted to it (docs/model.md §11), so it is not an independent "
+            f"confirmation. The MVS then dips {fmt(m['dip_deg'], '.2f')} deg, with a dwell of "
+            f"{fmt(m['dwell_s'], '.3f')} s against the ORV's {fmt(o['dwell_s'], '.3f')} s: the MVS's dwell is the "
+            "longer, as the study says (its muscle 2 fills from the supply only, the ORV's also from muscle 1 "
+            "through the shared gallery)."
         )
+    if law_refs:
+        def ref(valve, law, key, spec):
+            r = law_refs.get((valve, law))
+            return "n/a" if r is None else fmt(r[key], spec)
+
+        def totals(law):
+            sel = [r for r in law_grid if r.get("controller") == law and r["kth"] == 1.0]
+            return (fmt(sum(r["reslack_count"] or 0 for r in sel), "g"),
+                    fmt(sum((r["reslack_count"] or 0) > 0 for r in sel), "g"))
+
+        (s_tot, s_cond), (c_tot, c_cond) = totals("study"), totals("corrected")
         text.append(
-            f"* **After recruitment.** Both architectures overshoot once muscle 2 turns taut: max abs error "
-            f"{fmt(o['max_abs_error_deg'], '.2f')} deg (ORV) and {fmt(m['max_abs_error_deg'], '.2f')} deg (MVS), "
-            "in the second half of the rise (the calibration's ~3 deg post-recruitment overshoot). The PI alone "
-            "absorbs the step in force when the second muscle takes load; the study says tracking is accurate "
-            "until recruitment and reports nothing after it, so this is a difference we cannot check against it."
+            "* **After recruitment (both controller laws).** With the study's printed law the recruited muscle "
+            f"goes slack again {ref('orv', 'study', 'reslack_count', 'g')} (ORV) and "
+            f"{ref('mvs', 'study', 'reslack_count', 'g')} (MVS) times on the reference case, and the largest "
+            f"error from 0.15 s after recruitment is {ref('orv', 'study', 'late_error_deg', '.2f')} and "
+            f"{ref('mvs', 'study', 'late_error_deg', '.2f')} deg; with the corrected law (the default) "
+            f"{ref('orv', 'corrected', 'reslack_count', 'g')} and {ref('mvs', 'corrected', 'reslack_count', 'g')} "
+            f"times, {ref('orv', 'corrected', 'late_error_deg', '.2f')} and "
+            f"{ref('mvs', 'corrected', 'late_error_deg', '.2f')} deg. Over the grid at k_th = 1, re-slacks: "
+            f"{s_tot} in {s_cond} conditions (study law) against {c_tot} in {c_cond} (corrected). The MVS's late "
+            "error stays above 1 deg under either law: its muscle 2 turns taut only after its longer dwell, at "
+            "the full dip, and from there the arm can be pushed but hardly braked (muscle 2's share of the force "
+            "is small and a muscle cannot push back), so it recovers over the rest of the rise. The study says "
+            "tracking is accurate until recruitment and reports nothing after it."
         )
     # k_th
     def ratio(valve, k):
@@ -73,7 +93,17 @@ def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | 
         if mvs_helps and orv_no:
             sentence += " This is the study's finding, qualitatively."
         else:
-            sentence += " This departs from the study's finding (priming helps the MVS, not the ORV) where noted."
+            orv_gains = [k for k in lower if r_o[k] is not None and r_o[k] < 0.99]
+            mvs_loses = [k for k in lower if r_m[k] is None or r_m[k] >= 1.0]
+            parts = []
+            if orv_gains:
+                parts.append("the ORV gains a little at k_th = " + ", ".join(f"{k:g} ({fmt(r_o[k], '.3f')}x)"
+                                                                          for k in orv_gains)
+                             + ", where port 1 is opened fully only shortly before muscle 1 would saturate anyway")
+            if mvs_loses:
+                parts.append("the MVS does not gain at k_th = " + ", ".join(f"{k:g}" for k in mvs_loses))
+            sentence += (" The study's finding (priming helps the MVS, not the ORV) holds except that "
+                         + "; ".join(parts) + ".")
         eff_m = {k: mean_of(r["efficiency"] for r in grid if r["valve"] == "mvs" and r["kth"] == k) for k in kths}
         sentence += (
             f" Priming costs the MVS efficiency (mean {fmt(eff_m.get(1.0), '.3f')} at k_th = 1, "
@@ -107,6 +137,10 @@ def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | 
                 shortest = sel[int(np.argmin(d))]["qn_lpm"]
                 trend[v] = ("shortens with Q_N" if dwell_falls[v] else "grows with Q_N" if grows else
                             "is not monotone in Q_N") + f", shortest at {shortest:g} l/min"
+        recruit_trend = "; ".join(
+            f"{v.upper()} " + ", ".join(f"{fmt(r['recruit_angle_deg'], '.1f')}" for r in
+                                       sorted((r for r in qn if r["valve"] == v), key=lambda r: r["qn_lpm"]))
+            + " deg" for v in VALVES if any(r["valve"] == v for r in qn))
         text.append(
             f"* **Nominal flow Q_N** ({', '.join(f'{q:g}' for q in qs)} l/min): " + "; ".join(lines) + ". "
             f"At {qs[0]:g} l/min tracking fails as in the study: the valve cannot pass the flow the rise needs, the "
@@ -116,13 +150,14 @@ def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | 
                if dwell_falls and all(dwell_falls.values()) else
                "Our dwell does **not** shorten with Q_N as the study's does ("
                + "; ".join(f"{v.upper()}: it {t}" for v, t in trend.items())
-               + "). Our reading: the baseline's feedforward inverts the "
-               "orifice law with the same Q_N as the plant, so at a larger Q_N it opens the port proportionally "
-               "less and the flow into the slack muscle is set by the controller (feedforward plus its PI state "
-               "at recruitment) rather than by the valve's capacity; at low Q_N the arm already lags at "
-               "recruitment and the wound-up PI opens port 2 wider, so muscle 2 de-slacks sooner. The study's "
-               "controller details and its dwell measure are not in our specification; we report ours as is.")
-        )
+               + "). The evidence (`benchmarks/qn_dwell.py`, `benchmarks/results/qn_dwell.json`): at a lower Q_N "
+               "the arm already lags before recruitment and is recruited lower (" + recruit_trend + "), so "
+               "muscle 2 has gone less slack when it is recruited and must take less fluid; the dwell counts "
+               "from the recruitment instant, so it comes out shorter. The fill rate over the dwell grows with "
+               "Q_N only up to about 16 l/min and then levels off: above that the controller (its feedforward "
+               "inverts the orifice law with the plant's own Q_N, plus the PI state), not the valve's capacity, "
+               "sets the opening into the slack muscle. The study's dwell measure and controller details are "
+               "not in our specification; we report ours as is.")        )
     if mean_o is not None and mean_m is not None:
         wins = sum(d > 1e-6 for d in diffs)
         ties = sum(abs(d) <= 1e-6 for d in diffs)
@@ -148,10 +183,12 @@ def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | 
             "of 100 N s/m that we chose, docs/model.md §6)."
         )
     text.append(
-        "* **Why numbers differ in general.** The calibrated choices of docs/model.md §11 (dp_N = 3.5 MPa per land "
-        "instead of the printed 350 kPa, the `min` cross-flow rule, the tip mass as a gravity load only) were made "
-        "to match the reference-case recruitment angle and MVS dip; everything else (the grid, the k_th and Q_N "
+        "* **Why numbers differ in general.** The calibrated choices of docs/model.md §11 (the valve flow "
+        "coefficient, as dp_N = 40 MPa at the table's Q_N = 63 l/min, instead of the printed 350 kPa or the G761's "
+        "3.5 MPa; the `min` cross-flow rule; the tip mass as a gravity load only; x_b0 = 14 mm) were made to match "
+        "the reference-case recruitment angle and the ORV's dip; everything else (the grid, the k_th and Q_N "
         "sweeps, the bench) follows from them without further tuning. The controller runs at 1 kHz on sampled "
-        "sensors, and its priming and anti-windup are our designs."
+        "sensors; its priming, its anti-windup and the corrected law's additions (docs/model.md §7) are our "
+        "designs."
     )
     return text

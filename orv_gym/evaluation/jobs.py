@@ -57,14 +57,16 @@ def run_job(job: Job) -> JobResult:
         metrics = average_metrics([episode_metrics(ep) for ep in episodes])
         rows.append({
             "policy": job.spec.label, "kind": job.spec.kind, "valve": job.valve, "kth": job.spec.row_kth,
-            "action_mode": job.spec.action_mode, "experiment": job.experiment, "qn_lpm": round(qn, 9),
+            "controller": job.spec.row_controller, "action_mode": job.spec.action_mode,
+            "experiment": job.experiment, "qn_lpm": round(qn, 9),
             "dtheta_deg": c.dtheta_deg, "mass_kg": c.mass_kg, "period_s": c.period_s,
             **metrics, "source": job.spec.source,
         })
         if c in job.trajectories_for:
             ep = episodes[0]
             trajectories.append({
-                "policy": job.spec.label, "valve": job.valve, "kth": job.spec.row_kth, "experiment": job.experiment,
+                "policy": job.spec.label, "valve": job.valve, "kth": job.spec.row_kth,
+                "controller": job.spec.row_controller, "experiment": job.experiment,
                 "qn_lpm": round(qn, 9), "condition": c, "time": ep.time, "reference": ep.reference,
                 "angle": ep.angle, "recruitment": ep.recruitment, "muscle_pressures": ep.muscle_pressures,
             })

@@ -2,9 +2,11 @@
 
 Policy specs (:func:`parse_policy`):
 
-* ``baseline`` / ``baseline:kth=0.8``: the study's controller. The env runs
-  it itself (``action_mode="residual"``, ``kth=...``) and the policy sends
-  zero actions, which reproduces ``orv-simulate`` exactly.
+* ``baseline`` / ``baseline:kth=0.8`` / ``baseline:controller=study,kth=0.8``:
+  the baseline controller, by default the corrected law (``controller=study``:
+  the study's printed law). The env runs it itself (``action_mode="residual"``,
+  ``kth=...``, ``controller=...``) and the policy sends zero actions, which
+  reproduces ``orv-simulate`` exactly.
   :class:`orv_gym.baseline_policy.BaselinePolicy` acting through
   ``action_mode="direct"`` (the SB3 ``predict`` path) gives the same numbers
   to the float32 rounding of the observation it reads (tested).
@@ -28,6 +30,7 @@ import numpy as np
 
 from .. import ENV_IDS
 from ..algorithms import UnknownAlgorithmError, algorithm_class
+from ..params import CONTROLLER_LAWS
 from ..text import one_line
 from .conditions import Condition, EvaluationError
 
@@ -44,6 +47,7 @@ class PolicySpec:
     label: str
     kind: str  # "baseline" | "learned"
     kth: float = 1.0
+    controller: str = "corrected"  # baseline: its law
     model_path: str | None = None
     algo: str | None = None
     env_id: str | None = None  # learned: the run's env id
@@ -63,7 +67,7 @@ class PolicySpec:
             # float64 on the same control grid, so it reproduces
             # orv-simulate exactly; orv_gym.baseline_policy.BaselinePolicy
             # (direct mode, float32 observations) agrees to ~1e-7 (tests)
-            return ENV_IDS[valve], {"action_mode": "residual", "kth": self.kth}
+            return ENV_IDS[valve], {"action_mode": "residual", "kth": self.kth, "controller": self.controller}
         return str(self.env_id), dict(self.env_kwargs)
 
     @property
@@ -76,6 +80,11 @@ class PolicySpec:
     def row_kth(self) -> float:
         return self.kth if self.kind == "baseline" else float(self.env_kwargs.get("kth", 1.0))
 
+    @property
+    def row_controller(self) -> str:
+        """The baseline law in the row: the baseline's own, or the one under a learned residual/threshold policy."""
+        return self.controller if self.kind == "baseline" else str(self.env_kwargs.get("controller", "corrected"))
+
 
 def canonical_env_id(env_id: str | None) -> str:
     """The env id without gymnasium's ``orv_gym:`` module prefix."""
@@ -83,18 +92,24 @@ def canonical_env_id(env_id: str | None) -> str:
     return text.split(":", 1)[1] if text.startswith("orv_gym:") else text
 
 
-def baseline_label(kth: float) -> str:
-    return "baseline" if kth == 1.0 else f"baseline:kth={kth:g}"
+def baseline_label(kth: float, controller: str = "corrected") -> str:
+    parts = [] if controller == "corrected" else [f"controller={controller}"]
+    if kth != 1.0:
+        parts.append(f"kth={kth:g}")
+    return "baseline" + (":" + ",".join(parts) if parts else "")
 
 
-def baseline_spec(kth: float = 1.0) -> PolicySpec:
+def baseline_spec(kth: float = 1.0, controller: str = "corrected") -> PolicySpec:
     if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
         raise EvaluationError(f"baseline k_th must be in (0, 1], got {kth!r}")
-    return PolicySpec(label=baseline_label(float(kth)), kind="baseline", kth=float(kth))
+    if controller not in CONTROLLER_LAWS:
+        raise EvaluationError(f"baseline controller must be one of {', '.join(CONTROLLER_LAWS)}, got {controller!r}")
+    return PolicySpec(label=baseline_label(float(kth), controller), kind="baseline", kth=float(kth),
+                      controller=controller)
 
 
 def parse_policy(text: str) -> PolicySpec:
-    """A policy spec from the command line: ``baseline[:kth=K]`` or a run folder / model ``.zip`` path.
+    """A policy spec from the command line: ``baseline[:controller=LAW,kth=K]`` or a run folder / model ``.zip`` path.
 
     Only reads files (config.json); the model itself is checked by :func:`check_policy`.
     """
@@ -102,17 +117,24 @@ def parse_policy(text: str) -> PolicySpec:
     if not text:
         raise EvaluationError("empty policy spec")
     if text == "baseline" or text.startswith("baseline:"):
-        kth = 1.0
+        kth, controller = 1.0, "corrected"
         for part in filter(None, text.split(":", 1)[1].split(",") if ":" in text else []):
             key, _, value = part.partition("=")
-            if key.strip() != "kth" or not value:
-                raise EvaluationError(f"policy spec {text!r}: expected baseline or baseline:kth=K")
+            key, value = key.strip(), value.strip()
+            if key not in ("kth", "controller") or not value:
+                raise EvaluationError(
+                    f"policy spec {text!r}: expected baseline, baseline:kth=K, baseline:controller=LAW "
+                    f"or baseline:controller=LAW,kth=K (LAW one of {', '.join(CONTROLLER_LAWS)})"
+                )
+            if key == "controller":
+                controller = value
+                continue
             try:
                 kth = float(value)
             except ValueError:
                 raise EvaluationError(f"policy spec {text!r}: k_th {value!r} is not a number") from None
         try:
-            return baseline_spec(kth)
+            return baseline_spec(kth, controller)
         except EvaluationError as exc:
             raise EvaluationError(f"policy spec {text!r}: {exc}") from None
     return _learned_spec(Path(text))

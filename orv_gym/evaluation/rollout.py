@@ -98,7 +98,7 @@ def episode_metrics(ep: Episode) -> dict[str, Any]:
     t_end = min(ep.period_s, float(ep.time[-1]))
     m = metrics.tracking_metrics(ep.time, ep.reference, ep.angle, ep.recruitment, ep.work_j, ep.energy_in_j, t_end)
     m["iae"] = ep.iae
-    m["dwell_s"] = metrics.dwell_s(ep.time, ep.recruitment, ep.muscle_pressures)
+    m.update(metrics.recruitment_metrics(ep.time, ep.reference, ep.angle, ep.recruitment, ep.muscle_pressures, t_end))
     m["status"] = ep.status
     return m
 
@@ -120,6 +120,8 @@ def average_metrics(per_episode: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "max_abs_error_deg": mean_of(m["max_abs_error_deg"] for m in per_episode),
         "final_error_deg": mean_of(m["final_error_deg"] for m in per_episode),
         "dwell_s": mean_of(m["dwell_s"] for m in per_episode),
+        "reslack_count": mean_of(m["reslack_count"] for m in per_episode),
+        "late_error_deg": mean_of(m["late_error_deg"] for m in per_episode),
         "work_j": mean_of(m["work_j"] for m in per_episode),
         "energy_in_j": mean_of(m["energy_in_j"] for m in per_episode),
         "status": "ok" if statuses == ["ok"] else ";".join(s for s in statuses if s != "ok"),

@@ -11,10 +11,11 @@ import numpy as np
 from .conditions import Condition
 
 CSV_COLUMNS = (
-    "policy", "kind", "valve", "kth", "action_mode", "experiment", "qn_lpm",
+    "policy", "kind", "valve", "kth", "controller", "action_mode", "experiment", "qn_lpm",
     "dtheta_deg", "mass_kg", "period_s", "episodes",
     "iae", "iae_std", "efficiency", "dip_deg", "recruit_angle_deg", "recruit_angles_deg",
-    "max_abs_error_deg", "final_error_deg", "dwell_s", "work_j", "energy_in_j", "status", "source",
+    "max_abs_error_deg", "final_error_deg", "dwell_s", "reslack_count", "late_error_deg", "work_j", "energy_in_j",
+    "status", "source",
 )
 
 
@@ -35,6 +36,11 @@ def policy_valve_pairs(rows: Sequence[dict]) -> list[tuple[str, str]]:
 def row_conditions(rows: Sequence[dict]) -> list[tuple[float, float]]:
     """The sorted (rise, mass) pairs of the rows."""
     return sorted({(r["dtheta_deg"], r["mass_kg"]) for r in rows})
+
+
+def is_default_baseline(r: dict) -> bool:
+    """A row of the default (corrected) baseline law, at any k_th."""
+    return r["kind"] == "baseline" and r.get("controller", "corrected") == "corrected"
 
 
 def is_reference_row(r: dict) -> bool:

@@ -21,7 +21,7 @@ from ..simulation import simulate_bench
 from ..text import fmt
 from .conditions import Condition
 from .discussion import discussion
-from .rows import is_reference_row, mean_of, select_rows
+from .rows import is_default_baseline, is_reference_row, mean_of, select_rows
 from .tables import kth_table, markdown_table
 
 
@@ -60,8 +60,11 @@ def _rel_path(path: Path, start: Path) -> str:
 def study_report(rows: Sequence[dict], bench: dict[str, Any] | None, figures: dict[str, Path], docs: Path,
                  conditions: Sequence[Condition], valves: Sequence[str], command: str, wall_s: float) -> str:
     """docs/reproduction.md: the study's parametric studies with the baseline, and how our numbers compare."""
-    grid = [r for r in rows if r["experiment"] == "grid"]
-    qn = [r for r in rows if r["experiment"] == "qn_sweep"]
+    grid_all = [r for r in rows if r["experiment"] == "grid" and r["kind"] == "baseline"]
+    qn_all = [r for r in rows if r["experiment"] == "qn_sweep"]
+    # sections 1-5 show the default (corrected) law; section 6 sets both laws side by side
+    grid = [r for r in grid_all if is_default_baseline(r)]
+    qn = [r for r in qn_all if is_default_baseline(r)]
     base1 = select_rows(grid, kth=1.0)
     refs = {v: next((r for r in base1 if r["valve"] == v and is_reference_row(r)), None) for v in valves}
     kths = sorted({r["kth"] for r in grid}, reverse=True)
@@ -84,6 +87,9 @@ def study_report(rows: Sequence[dict], bench: dict[str, Any] | None, figures: di
         "(docs/model.md), 2 muscles. IAE in rad s over [0, T]; efficiency = bundle work / E_in; dip = largest "
         "reference - angle in the 0.15 s after recruitment; dwell = time from recruitment until muscle 2 "
         "exceeds 1 kPa (de-slacked).",
+        "",
+        "Sections 1-5 use the default baseline, the corrected law (docs/model.md §7); section 6 compares it "
+        "with the study's printed law on every condition and every k_th.",
         "",
         "## 1. Reference case (20 deg, 2.2 kg, k_th = 1)",
         "",
@@ -163,9 +169,63 @@ def study_report(rows: Sequence[dict], bench: dict[str, Any] | None, figures: di
             out += [f"![bench pressures]({fig['bench']})", ""]
     else:
         out += ["(the bench runs with the ORV only; not requested)", ""]
-    out += ["## 6. Discussion: where our numbers agree with the study and where they do not", ""]
-    out += discussion(grid, qn, refs, kths, bench, mean_o, mean_m, diffs)
+    law_refs = {(r["valve"], r["controller"]): r for r in grid_all if r["kth"] == 1.0 and is_reference_row(r)}
+    out += recruitment_fidelity_section(grid_all, qn_all, valves)
+    out += ["## 7. Discussion: where our numbers agree with the study and where they do not", ""]
+    out += discussion(grid, qn, refs, kths, bench, mean_o, mean_m, diffs, law_grid=grid_all, law_refs=law_refs)
     return "\n".join(out) + "\n"
+
+
+def recruitment_fidelity_section(grid_all: Sequence[dict], qn_all: Sequence[dict], valves: Sequence[str]) -> list[str]:
+    """Section 6: re-slacks, late error, dip and dwell for both controller laws, every condition and every k_th."""
+    laws = [law for law in ("study", "corrected") if any(r.get("controller") == law for r in grid_all)]
+    out = ["## 6. Recruitment fidelity: the study's printed law against the corrected law", "",
+           "re-slack = times the recruited muscle went slack again after it first turned taut, while the "
+           "reference rises; late = largest |error| (deg) from 0.15 s after recruitment to the end of the rise; "
+           "dip and dwell as above; n/a where muscle 2 is not recruited (or, for late, recruited within the last "
+           "0.15 s). Columns `results.csv`: `reslack_count`, `late_error_deg`, `dip_deg`, `dwell_s`, `controller`.",
+           ""]
+    if len(laws) < 2:
+        return out + ["(both laws are needed: run with --study paper)", ""]
+    index = {(r["valve"], r["controller"], r["kth"], r["dtheta_deg"], r["mass_kg"]): r for r in grid_all}
+    header = ["rise (deg)", "mass (kg)", "valve"]
+    for law in laws:
+        header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+    conds = sorted({(r["dtheta_deg"], r["mass_kg"]) for r in grid_all if r["kth"] == 1.0})
+
+    def cells(r):
+        if r is None:
+            return ["-"] * 5
+        return [fmt(r["reslack_count"], "g"), fmt(r["late_error_deg"], ".2f"), fmt(r["dip_deg"], ".2f"),
+                fmt(r["dwell_s"], ".3f"), fmt(r["iae"])]
+
+    body = []
+    for d, m in conds:
+        for v in valves:
+            line = [f"{d:g}", f"{m:g}", v.upper()]
+            for law in laws:
+                line += cells(index.get((v, law, 1.0, d, m)))
+            body.append(line)
+    out += ["### Every condition of the grid (k_th = 1)", "", markdown_table(header, body), ""]
+    ref = [r for r in grid_all if is_reference_row(r)]
+    kths = sorted({r["kth"] for r in ref}, reverse=True)
+    if ref:
+        header = ["k_th", "valve"]
+        for law in laws:
+            header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+        ref_index = {(r["valve"], r["controller"], r["kth"]): r for r in ref}
+        body = [[f"{k:g}", v.upper()] + [c for law in laws for c in cells(ref_index.get((v, law, k)))]
+                for k in kths for v in valves]
+        out += ["### Every k_th of the study's sweep (reference case)", "", markdown_table(header, body), ""]
+    if qn_all:
+        header = ["Q_N (l/min)", "valve"]
+        for law in laws:
+            header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+        q_index = {(r["valve"], r["controller"], r["qn_lpm"]): r for r in qn_all}
+        body = [[f"{q:g}", v.upper()] + [c for law in laws for c in cells(q_index.get((v, law, q)))]
+                for q in sorted({r["qn_lpm"] for r in qn_all}) for v in valves]
+        out += ["### Every Q_N of the sweep (reference case, k_th = 1)", "", markdown_table(header, body), ""]
+    return out
 
 
 def write_study(rows: Sequence[dict], trajectories: Sequence[dict], bench: dict[str, Any] | None, docs: Path,
@@ -182,17 +242,17 @@ def write_study(rows: Sequence[dict], trajectories: Sequence[dict], bench: dict[
     )
 
     figdir = docs / "figures"
-    grid = [r for r in rows if r["experiment"] == "grid"]
+    grid = [r for r in rows if r["experiment"] == "grid" and is_default_baseline(r)]
     base1 = select_rows(grid, kth=1.0)
     figures: dict[str, Path] = {}
-    ref_traj = [t for t in trajectories if t["experiment"] == "grid" and t["kth"] in (1.0, 0.95)]
-    ref_traj.sort(key=lambda t: (-t["kth"], VALVES.index(t["valve"])))
+    ref_traj = [t for t in trajectories if t["experiment"] == "grid" and t["kth"] == 1.0]
+    ref_traj.sort(key=lambda t: (t["controller"] != "study", VALVES.index(t["valve"])))
     if ref_traj:
         c = ref_traj[0]["condition"]
         figures["trajectories"] = figdir / "repro_reference_trajectories.png"
         plot_trajectories(ref_traj, figures["trajectories"],
-                          f"{'reference case' if c.is_reference else 'condition'} {c.label()}: baseline, "
-                          "k_th = 1 and 0.95")
+                          f"{'reference case' if c.is_reference else 'condition'} {c.label()}: both baseline laws, "
+                          "k_th = 1")
     if plot_vs_kth(grid, figdir / "repro_kth_sweep.png"):
         figures["kth"] = figdir / "repro_kth_sweep.png"
     if {"orv", "mvs"} <= set(valves) and plot_efficiency_maps(base1, figdir / "repro_efficiency_maps.png"):

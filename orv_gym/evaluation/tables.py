@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import VALVES
 from ..text import fmt
-from .rows import CSV_COLUMNS, is_reference_row, mean_of, policy_valve_pairs, row_conditions
+from .rows import CSV_COLUMNS, is_default_baseline, is_reference_row, mean_of, policy_valve_pairs, row_conditions
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -45,6 +45,9 @@ def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
             "policy": policy, "valve": valve, "kind": sel[0]["kind"], "kth": sel[0]["kth"],
             "conditions": len(sel), "failures": sum(r["status"] != "ok" for r in sel),
             "mean_iae": mean_iae, "mean_efficiency": mean_eff, "iae_ratio": ratio, "efficiency_diff": eff_diff,
+            "reslacks": sum(r["reslack_count"] or 0 for r in sel),
+            "late_error_max_deg": max((r["late_error_deg"] for r in sel if r.get("late_error_deg") is not None),
+                                      default=None),
         })
     return out
 
@@ -53,12 +56,12 @@ def averaged_table(rows: Sequence[dict]) -> str:
     body = [
         (a["policy"], a["valve"].upper(), fmt(a["kth"], "g"), a["conditions"], a["failures"],
          fmt(a["mean_iae"]), fmt(a["mean_efficiency"], ".4f"), fmt(a["iae_ratio"], ".3f"),
-         fmt(a["efficiency_diff"], "+.4f"))
+         fmt(a["efficiency_diff"], "+.4f"), fmt(a["reslacks"], "g"), fmt(a["late_error_max_deg"], ".2f"))
         for a in averaged(rows)
     ]
     return markdown_table(
         ("policy", "valve", "k_th", "conditions", "failures", "mean IAE (rad s)", "mean efficiency",
-         "IAE / baseline", "efficiency - baseline"), body)
+         "IAE / baseline", "efficiency - baseline", "re-slacks", "max late error (deg)"), body)
 
 
 def per_condition_table(rows: Sequence[dict]) -> str:
@@ -79,8 +82,8 @@ def per_condition_table(rows: Sequence[dict]) -> str:
 
 
 def kth_table(rows: Sequence[dict]) -> str:
-    """Baseline rows by k_th and valve: means over the grid, and the reference case if evaluated."""
-    base = [r for r in rows if r["kind"] == "baseline"]
+    """Default-law baseline rows by k_th and valve: means over the grid, and the reference case if evaluated."""
+    base = [r for r in rows if is_default_baseline(r)]
     kths = sorted({r["kth"] for r in base}, reverse=True)
     valves = [v for v in VALVES if any(r["valve"] == v for r in base)]
     has_ref = any(is_reference_row(r) for r in base)
@@ -128,7 +131,7 @@ def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str
               "IAE / baseline: mean IAE over the mean IAE of the same valve's k_th = 1 baseline on the same "
               "conditions; efficiency - baseline: the difference of the mean efficiencies.", "",
               averaged_table(rows), ""]
-    base_kths = {r["kth"] for r in rows if r["kind"] == "baseline"}
+    base_kths = {r["kth"] for r in rows if is_default_baseline(r)}
     if len(base_kths) > 1:
         parts += ["## Baseline by k_th", "", kth_table(rows), ""]
     parts += ["## Per condition", "", per_condition_table(rows), ""]
