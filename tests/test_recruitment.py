@@ -146,3 +146,39 @@ def test_late_error_window_starts_after_the_dip_window():
     angle[t > 0.4] = -math.radians(0.5)
     assert M.late_error_deg(t, ref, angle, rec, t_end=0.5) == pytest.approx(0.5)
     assert M.late_error_deg(t, ref, angle, np.ones_like(rec), t_end=0.5) is None
+
+
+# --- the evaluation reports both laws -----------------------------------------------
+
+
+def test_policy_specs_name_the_controller_law():
+    from orv_gym.evaluation import EvaluationError, parse_policy
+
+    spec = parse_policy("baseline:controller=study,kth=0.8")
+    assert (spec.kind, spec.controller, spec.kth, spec.label) == ("baseline", "study", 0.8,
+                                                                   "baseline:controller=study,kth=0.8")
+    assert parse_policy("baseline").controller == "corrected"
+    assert parse_policy("baseline:kth=0.9").label == "baseline:kth=0.9"
+    with pytest.raises(EvaluationError, match="'pid'"):
+        parse_policy("baseline:controller=pid")
+    with pytest.raises(EvaluationError, match="expected baseline"):
+        parse_policy("baseline:gain=2")
+
+
+def test_evaluate_writes_the_recruitment_columns(tmp_path):
+    import csv
+
+    from orv_gym.cli.evaluate import main
+
+    out = tmp_path / "eval"
+    assert main(["--policies", "baseline,baseline:controller=study", "--grid", "reference", "--workers", "1",
+                 "--out", str(out), "--no-progress"]) == 0
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    by = {(r["policy"], r["valve"]): r for r in rows}
+    assert set(by) == {(p, v) for p in ("baseline", "baseline:controller=study") for v in VALVES}
+    for (policy, valve), r in by.items():
+        assert r["controller"] == ("study" if "study" in policy else "corrected")
+        expected = run(valve, law=r["controller"])
+        assert float(r["reslack_count"]) == expected["reslack_count"]
+        assert float(r["late_error_deg"]) == pytest.approx(expected["late_error_deg"], abs=1e-9)
+        assert float(r["dwell_s"]) == pytest.approx(expected["dwell_s"], abs=1e-9)

@@ -64,7 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "baseline); the corrected k_th = 1 baseline is always added as the reference of the ratios")
     p.add_argument("--valves", default="orv,mvs", help="comma list of orv, mvs (default both)")
     p.add_argument("--grid", choices=sorted(evaluation.GRIDS), default="paper",
-                   help="reference: 20 deg / 2.2 kg; paper: 6 rises x 4 masses (default); fine: 11 x 7")
+                   help="reference: 20 deg / 2.2 kg; paper: the study's 6 rises x 4 masses (default); benchmark: "
+                        "6 rises x 1.4..2.2 kg, the envs' default task distribution; fine: 11 x 7")
     p.add_argument("--dtheta", type=_number_list, nargs="+", metavar="DEG", help="rises (replace the grid's)")
     p.add_argument("--mass", type=_number_list, nargs="+", metavar="KG", help="tip masses (replace the grid's)")
     p.add_argument("--kth", type=_number_list, nargs="+", metavar="K",
