@@ -247,12 +247,15 @@ def test_study_paper_on_a_tiny_grid(tmp_path):
     assert code == 0
     text = (docs / "reproduction.md").read_text()
     for heading in ("## 1. Reference case", "## 2. Priming threshold k_th", "## 3. Efficiency",
-                    "## 4. Nominal flow Q_N", "## 5. Bench validation experiment", "## 6. Discussion"):
+                    "## 4. Nominal flow Q_N", "## 5. Bench validation experiment", "## 6. Recruitment fidelity",
+                    "## 7. Discussion"):
         assert heading in text
-    assert "about -13 deg" in text and "0.77 vs about 2 deg" in text
+    assert "about -13 deg" in text and "The ORV dips 2.00 deg" in text
+    assert "### Every k_th of the study's sweep" in text and "corrected re-slack" in text
     for fig in ("repro_reference_trajectories.png", "repro_kth_sweep.png", "repro_qn_sweep.png", "repro_bench.png"):
         assert (docs / "figures" / fig).stat().st_size > 1000
         assert f"figures/{fig}" in text
     _, rows = read_rows(out / "results.csv")
-    assert sum(r["experiment"] == "qn_sweep" for r in rows) == 2 * 5
+    assert sum(r["experiment"] == "qn_sweep" for r in rows) == 2 * 2 * 5  # laws x valves x Q_N
     assert {float(r["kth"]) for r in rows if r["experiment"] == "grid"} == {1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4}
+    assert {r["controller"] for r in rows} == {"corrected", "study"}

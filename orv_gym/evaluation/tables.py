@@ -25,6 +25,11 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return "\n".join(lines)
 
 
+def _numbers(values) -> list[float]:
+    """The values that are numbers (rows read back from results.csv hold strings, '' for None)."""
+    return [float(v) for v in values if v is not None and v != "" and math.isfinite(float(v))]
+
+
 def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
     """Per (policy, valve): mean IAE and efficiency over the conditions, vs the same valve's k_th = 1 baseline."""
     out = []
@@ -45,9 +50,8 @@ def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
             "policy": policy, "valve": valve, "kind": sel[0]["kind"], "kth": sel[0]["kth"],
             "conditions": len(sel), "failures": sum(r["status"] != "ok" for r in sel),
             "mean_iae": mean_iae, "mean_efficiency": mean_eff, "iae_ratio": ratio, "efficiency_diff": eff_diff,
-            "reslacks": sum(r["reslack_count"] or 0 for r in sel),
-            "late_error_max_deg": max((r["late_error_deg"] for r in sel if r.get("late_error_deg") is not None),
-                                      default=None),
+            "reslacks": sum(_numbers(r.get("reslack_count") for r in sel)),
+            "late_error_max_deg": max(_numbers(r.get("late_error_deg") for r in sel), default=None),
         })
     return out
 
