@@ -55,6 +55,7 @@ import numba  # noqa: E402
 from _common import source_fingerprint  # noqa: E402
 
 import orv_gym  # noqa: E402,F401  (registers the envs)
+from orv_gym import ENV_IDS  # noqa: E402
 from orv_gym.baseline_policy import BaselinePolicy  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
@@ -63,7 +64,6 @@ from orv_gym.params import SolverParams, preset  # noqa: E402
 from orv_gym.tasks import ArmTask  # noqa: E402
 
 TARGET_RATIO = 3.0  # direct-mode step cost / Pendulum-v1 step cost
-ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
 PENDULUM = "Pendulum-v1"
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_env.json"
 # name -> (action_mode, policy); policy: random | zero | baseline

@@ -84,7 +84,7 @@ from _common import load_average, source_fingerprint, write_json  # noqa: E402
 import orv_gym  # noqa: E402,F401  (registers the ids)
 import orv_gym.envs.vector as V  # noqa: E402
 
-ENV_ID = "orv_gym/ORVArm-v0"
+ENV_ID = orv_gym.ENV_IDS["orv"]
 PENDULUM = "Pendulum-v1"
 NS = (1, 16, 64, 256)
 # case -> (action_mode, actions)

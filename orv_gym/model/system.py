@@ -220,6 +220,7 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
         dy[1] = acc
 
     # --- spools ----------------------------------------------------------------
+    # (one local per parameter, as for the muscles above: the same shape of lines, different parameters)
     dynamic = int(p[L.P_SPOOL_MODE]) == L.SPOOL_DYNAMIC
     wv = p[L.P_WV]
     dv = p[L.P_DV]
