@@ -30,6 +30,7 @@ from ..envs.faults import NAMED_SCENARIOS
 from ..params import LPM
 from ..plotting import write_plots
 from ..tasks import KTH_SWEEP, QN_SWEEP_LPM
+from .arguments import integer
 
 
 def _number_list(text: str) -> list[float]:
@@ -45,16 +46,6 @@ def _number_list(text: str) -> list[float]:
     return values
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -68,9 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mass", type=_number_list, nargs="+", metavar="KG", help="tip masses (replace the grid's)")
     p.add_argument("--kth", type=_number_list, nargs="+", metavar="K",
                    help="k_th values for the baseline (each in (0, 1]); with --study paper default: the study's sweep")
-    p.add_argument("--episodes", type=_positive_int, default=1, help="episodes per condition, averaged (default 1)")
+    p.add_argument("--episodes", type=integer(1), default=1, help="episodes per condition, averaged (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset (default 0)")
-    p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+    p.add_argument("--workers", type=integer(1), default=os.cpu_count() or 1,
                    help=f"processes (default: every core, {os.cpu_count()})")
     p.add_argument("--out", default="results", help="output folder (default results/)")
     p.add_argument("--plots", action="store_true", help="also write PNG figures into --out")

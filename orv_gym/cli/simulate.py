@@ -33,6 +33,7 @@ from ..params import LPM, PRESETS, ControllerParams, ParameterError, SolverParam
 from ..simulation import SOLVERS, RunResult, simulate_arm, simulate_bench
 from ..tasks import ArmTask
 from ..text import fmt, one_line
+from .arguments import integer
 
 SCENARIOS = ("arm", "bench")
 MAX_UNITS = 16
@@ -92,16 +93,6 @@ def _kth(text: str) -> float:
     return value
 
 
-def _units(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 2 <= value <= MAX_UNITS:
-        raise argparse.ArgumentTypeError(f"must be an integer from 2 to {MAX_UNITS}, got {text!r}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orv-simulate",
@@ -120,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="priming threshold factor in (0, 1] (default 1)")
     parser.add_argument("--qn", type=_positive_float, default=None, metavar="LPM",
                         help="valve nominal flow in l/min (default: the preset's)")
-    parser.add_argument("--units", type=_units, default=None, metavar="N",
+    parser.add_argument("--units", type=integer(2, MAX_UNITS), default=None, metavar="N",
                         help=f"number of muscle units, 2..{MAX_UNITS} (default 2)")
     parser.add_argument("--preset", choices=sorted(PRESETS), default=None, metavar="NAME",
                         help=f"parameter preset, one of {', '.join(sorted(PRESETS))} "
