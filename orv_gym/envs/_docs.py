@@ -50,6 +50,10 @@ COMMON = """
 
     Values are clipped into the (finite) bounds. Sensor noise (`obs_noise`)
     applies to the angle and pressure entries and to what the baseline reads.
+    In code, look entries up by name rather than by index:
+    `env.unwrapped.obs_layout` (`orv_gym.envs.observation.ObservationLayout`,
+    e.g. `obs[layout.supply]`, `obs[layout.pressures]`) is the one definition
+    of this table's order and bounds.
 
     ## Rewards
 
