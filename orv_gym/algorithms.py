@@ -8,6 +8,11 @@ environments' actions are continuous.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
 SB3_ALGORITHMS = ("A2C", "DDPG", "PPO", "SAC", "TD3")
 CONTRIB_ALGORITHMS = ("ARS", "CrossQ", "TQC", "TRPO")  # sb3-contrib's, when installed
 
@@ -16,11 +21,11 @@ class UnknownAlgorithmError(ValueError):
     """An algorithm name that is not in the table; the message lists the known ones."""
 
 
-def algorithms() -> dict[str, type]:
+def algorithms() -> dict[str, type[BaseAlgorithm]]:
     """Lower-case algorithm name -> SB3 (or sb3-contrib) class."""
     import stable_baselines3
 
-    table = {name.lower(): getattr(stable_baselines3, name) for name in SB3_ALGORITHMS}
+    table: dict[str, type[BaseAlgorithm]] = {name.lower(): getattr(stable_baselines3, name) for name in SB3_ALGORITHMS}
     try:
         import sb3_contrib
     except ImportError:  # sb3-contrib is optional
@@ -29,7 +34,7 @@ def algorithms() -> dict[str, type]:
     return table
 
 
-def algorithm_class(name: str) -> type:
+def algorithm_class(name: str) -> type[BaseAlgorithm]:
     """The class named ``name`` (case-insensitive)."""
     table = algorithms()
     try:

@@ -165,9 +165,10 @@ def plot_vs_kth(rows: Sequence[dict], path: str | Path) -> bool:
                      label=f"{v.upper()} mean over grid")
         ref = [next((r for r in base if r["valve"] == v and r["kth"] == k
                      and is_reference_row(r)), None) for k in kths]
-        if all(r is not None for r in ref) and len({(r["dtheta_deg"], r["mass_kg"]) for r in base}) > 1:
-            axes[0].plot(kths, [r["iae"] for r in ref], "s--", color=f"C{i}", label=f"{v.upper()} reference case")
-            axes[1].plot(kths, [np.nan if r["efficiency"] is None else r["efficiency"] for r in ref], "s--",
+        refs = [r for r in ref if r is not None]
+        if len(refs) == len(ref) and len({(r["dtheta_deg"], r["mass_kg"]) for r in base}) > 1:
+            axes[0].plot(kths, [r["iae"] for r in refs], "s--", color=f"C{i}", label=f"{v.upper()} reference case")
+            axes[1].plot(kths, [np.nan if r["efficiency"] is None else r["efficiency"] for r in refs], "s--",
                          color=f"C{i}", label=f"{v.upper()} reference case")
     axes[0].set_yscale("log")
     axes[0].set_xlabel("k_th")

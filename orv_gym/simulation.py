@@ -153,7 +153,9 @@ def _run(steps: int, dt: float, integrator, y: np.ndarray, quad: np.ndarray, u: 
 
 def _buffers(T: int, n: int, ns: int, N: int) -> tuple[dict, slice, np.ndarray, np.ndarray]:
     """(the samples of ``T`` instants, the spools' slice of the state, muscle pressures, valve inputs)."""
-    return _allocate(T, n, ns, N), L.state_slices(n, ns)["spool"], np.zeros(n), np.zeros(ns)
+    spool = L.state_slices(n, ns)["spool"]
+    assert isinstance(spool, slice)
+    return _allocate(T, n, ns, N), spool, np.zeros(n), np.zeros(ns)
 
 
 def _allocate(T: int, n: int, ns: int, N: int) -> dict:

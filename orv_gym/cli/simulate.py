@@ -41,7 +41,7 @@ MAX_PERIOD_S = 600.0  # every control instant is stored: keep the arrays a sane 
 MIN_CONTROL_STEPS = 10  # a shorter rise is not a trajectory on the control grid
 MAX_SERIES_POINTS = 1000
 
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "valve": "orv",
     "dtheta": 20.0,
     "mass": 2.2,

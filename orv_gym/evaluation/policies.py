@@ -167,7 +167,8 @@ def _learned_spec(path: Path) -> PolicySpec:
 
 
 def unique_labels(specs: Sequence[PolicySpec]) -> list[PolicySpec]:
-    out, seen = [], {}
+    out: list[PolicySpec] = []
+    seen: dict[str, int] = {}
     for s in specs:
         n = seen.get(s.label, 0) + 1
         seen[s.label] = n
@@ -272,7 +273,7 @@ def _load_model(spec: PolicySpec):
     except UnknownAlgorithmError as exc:
         raise EvaluationError(f"policy path {spec.model_path!r}: {exc} (config.json \"algo\")") from None
     try:
-        model = cls.load(spec.model_path, device="cpu")
+        model = cls.load(str(spec.model_path), device="cpu")
     except Exception as exc:  # noqa: BLE001 - a corrupt zip raises anything from zipfile to torch
         raise EvaluationError(
             f"policy path {spec.model_path!r}: cannot load it as a {cls.__name__} model: {one_line(exc)}"

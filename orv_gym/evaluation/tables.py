@@ -108,7 +108,7 @@ def kth_table(rows: Sequence[dict]) -> str:
 
 
 def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str = "Evaluation summary",
-                     command: str = "", figures: Sequence[str] = ()) -> str:
+                     command: str = "", figures: Sequence[str | Path] = ()) -> str:
     parts = [f"# {title}", ""]
     if command:
         parts += [f"Command: `{command}`", ""]

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from ..atomic_files import atomic_save, atomic_write_text
 from .config import RunConfig
@@ -53,9 +54,10 @@ class AtomicCheckpointCallback(CheckpointCallback):
             path = Path(self._checkpoint_path("vecnormalize_", extension="pkl"))
             entry["vecnormalize"] = path.name
             atomic_save(path, venv.save)
-        if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
+        model = self.model
+        if self.save_replay_buffer and isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
             entry["replay_buffer"] = REPLAY_BUFFER_FILE
-            atomic_save(self.folder / REPLAY_BUFFER_FILE, self.model.save_replay_buffer)
+            atomic_save(self.folder / REPLAY_BUFFER_FILE, model.save_replay_buffer)
         atomic_write_text(self.folder / LATEST_FILE, json.dumps(entry, indent=2))
 
 

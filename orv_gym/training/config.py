@@ -9,9 +9,12 @@ import time
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..algorithms import UnknownAlgorithmError, algorithm_class
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 from ..tasks import TRAINING_EVAL_CONDITIONS
 
 # the shipped defaults, package data of orv_gym
@@ -22,7 +25,7 @@ class TrainingError(ValueError):
     """A training configuration that cannot run, with the offending value named."""
 
 
-def algorithm(name: str) -> type:
+def algorithm(name: str) -> type[BaseAlgorithm]:
     """The algorithm class named ``name``; a TrainingError naming the known ones otherwise."""
     try:
         return algorithm_class(name)

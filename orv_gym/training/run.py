@@ -92,6 +92,7 @@ def learn(model, config: RunConfig, eval_env, out: Path, timesteps: int, reset: 
 
 def resume(args: Namespace) -> int:
     """Continue the run ``args.resume`` (a run folder or its checkpoints/model_N.zip) from its last checkpoint."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
     from stable_baselines3.common.vec_env import VecNormalize
 
     path = Path(args.resume)
@@ -115,7 +116,7 @@ def resume(args: Namespace) -> int:
         model = cls.load(str(model_path), env=env, device=config.device, tensorboard_log=str(folder / "tb"))
     except Exception as exc:  # a corrupt checkpoint: say which file
         raise TrainingError(f"cannot load checkpoint {model_path}: {exc}") from None
-    if "replay_buffer" in latest:
+    if "replay_buffer" in latest and isinstance(model, OffPolicyAlgorithm):
         model.load_replay_buffer(str(folder / "checkpoints" / latest["replay_buffer"]))
     print(f"resuming {folder} at {model.num_timesteps} of {config.timesteps} steps")
     return learn(model, config, eval_env, folder, config.timesteps, reset=False, progress=not args.no_progress)
