@@ -20,7 +20,7 @@ import numpy as np
 
 from . import VALVES
 from .atomic_files import save_figure
-from .evaluation.rows import is_reference_row, mean_of, policy_valve_pairs, select_rows
+from .result_rows import is_reference_row, mean_of, policy_valve_pairs, select_rows
 
 if TYPE_CHECKING:
     from .simulation import RunResult

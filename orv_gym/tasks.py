@@ -86,6 +86,12 @@ TRAINING_EVAL_CONDITIONS: tuple[tuple[float, float], ...] = (
 )
 
 
+def is_reference_condition(rise_deg: float, tip_mass_kg: float, period_s: float = STUDY_PERIOD_S) -> bool:
+    """Whether (rise, tip mass, period) is the study's reference case (to 1e-9)."""
+    return (abs(rise_deg - REFERENCE_CONDITION[0]) < 1e-9 and abs(tip_mass_kg - REFERENCE_CONDITION[1]) < 1e-9
+            and abs(period_s - STUDY_PERIOD_S) < 1e-9)
+
+
 def condition_grid(
     rises_deg=PAPER_RISES_DEG, masses_kg=PAPER_MASSES_KG, period_s: float = STUDY_PERIOD_S
 ) -> list[ArmTask]:

@@ -6,18 +6,19 @@ code; ``evaluate.py`` / ``orv-evaluate`` (:mod:`orv_gym.cli.evaluate`) is the
 command line on top. Modules, lowest first:
 
 * :mod:`.conditions` - the task conditions and named grids, :class:`EvaluationError`
-* :mod:`.rows` - helpers over result rows, the CSV columns
 * :mod:`.policies` - policy specs, loading trained models, actors (obs -> action)
 * :mod:`.rollout` - one episode and its metrics
 * :mod:`.jobs` - (policy, valve, conditions) jobs on a process pool
 * :mod:`.tables` - Markdown and CSV text of the rows
 * :mod:`.study` / :mod:`.discussion` - the study's parametric studies, docs/reproduction.md
 
-Figures are in :mod:`orv_gym.plotting`. Nothing here writes a file except
+Figures are in :mod:`orv_gym.plotting`, the row helpers both use in
+:mod:`orv_gym.result_rows`. Nothing here writes a file except
 :func:`~.study.write_study`, atomically (:mod:`orv_gym.atomic_files`).
 """
 
 from .. import VALVES
+from ..result_rows import CSV_COLUMNS
 from ..tasks import GRIDS, REFERENCE_CONDITION
 from .conditions import Condition, EvaluationError, make_grid, trajectory_condition
 from .jobs import Job, JobResult, make_jobs, run_job, run_jobs
@@ -32,7 +33,6 @@ from .policies import (
     unique_labels,
 )
 from .rollout import Episode, average_metrics, episode_metrics, rollout
-from .rows import CSV_COLUMNS
 from .study import run_bench, study_report, write_study
 from .tables import averaged, averaged_table, csv_text, faults_section, kth_table, per_condition_table, summary_markdown
 

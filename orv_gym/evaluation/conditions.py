@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..tasks import GRIDS, REFERENCE_CONDITION, STUDY_PERIOD_S
+from ..tasks import GRIDS, STUDY_PERIOD_S, is_reference_condition
 
 
 class EvaluationError(ValueError):
@@ -23,9 +23,7 @@ class Condition:
 
     @property
     def is_reference(self) -> bool:
-        return (abs(self.dtheta_deg - REFERENCE_CONDITION[0]) < 1e-9
-                and abs(self.mass_kg - REFERENCE_CONDITION[1]) < 1e-9
-                and abs(self.period_s - STUDY_PERIOD_S) < 1e-9)
+        return is_reference_condition(self.dtheta_deg, self.mass_kg, self.period_s)
 
     def label(self) -> str:
         return f"{self.dtheta_deg:g} deg / {self.mass_kg:g} kg"

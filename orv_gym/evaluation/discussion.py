@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from .. import VALVES
+from ..result_rows import is_reference_row, mean_of
 from ..text import fmt
-from .rows import is_reference_row, mean_of
 
 
 def discussion(grid: Sequence[dict], qn: Sequence[dict], refs: dict[str, dict | None], kths: Sequence[float],

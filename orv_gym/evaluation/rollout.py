@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from .. import metrics
+from ..result_rows import mean_of
 from .conditions import Condition
 from .policies import Actor
-from .rows import mean_of
 
 
 @dataclass

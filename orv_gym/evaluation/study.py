@@ -17,11 +17,20 @@ import numpy as np
 from .. import VALVES
 from ..atomic_files import atomic_write_text
 from ..params import preset
+from ..plotting import (
+    plot_bench,
+    plot_efficiency_maps,
+    plot_efficiency_vs_iae,
+    plot_iae_heatmaps,
+    plot_qn_sweep,
+    plot_trajectories,
+    plot_vs_kth,
+)
+from ..result_rows import is_reference_row, mean_of, select_rows
 from ..simulation import simulate_bench
 from ..text import fmt
 from .conditions import Condition
 from .discussion import discussion
-from .rows import is_reference_row, mean_of, select_rows
 from .tables import kth_table, markdown_table
 
 
@@ -171,16 +180,6 @@ def study_report(rows: Sequence[dict], bench: dict[str, Any] | None, figures: di
 def write_study(rows: Sequence[dict], trajectories: Sequence[dict], bench: dict[str, Any] | None, docs: Path,
                 conditions: Sequence[Condition], valves: Sequence[str], command: str, wall_s: float) -> list[Path]:
     """Figures under docs/figures/ and docs/reproduction.md (all atomic); returns the paths written."""
-    from ..plotting import (
-        plot_bench,
-        plot_efficiency_maps,
-        plot_efficiency_vs_iae,
-        plot_iae_heatmaps,
-        plot_qn_sweep,
-        plot_trajectories,
-        plot_vs_kth,
-    )
-
     figdir = docs / "figures"
     grid = [r for r in rows if r["experiment"] == "grid"]
     base1 = select_rows(grid, kth=1.0)

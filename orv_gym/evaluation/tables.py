@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from .. import VALVES
+from ..result_rows import CSV_COLUMNS, is_reference_row, mean_of, policy_valve_pairs, row_conditions
 from ..text import fmt
-from .rows import CSV_COLUMNS, is_reference_row, mean_of, policy_valve_pairs, row_conditions
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:

@@ -1,4 +1,8 @@
-"""Helpers over result rows (one dict per policy x valve x condition, the CSV's columns)."""
+"""Evaluation result rows (one dict per policy x valve x condition): the CSV's columns and helpers over rows.
+
+Below both the evaluation (:mod:`orv_gym.evaluation`, which makes the rows)
+and the figures (:mod:`orv_gym.plotting`, which draws them).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .conditions import Condition
+from .tasks import is_reference_condition
 
 CSV_COLUMNS = (
     "policy", "kind", "valve", "kth", "action_mode", "experiment", "qn_lpm",
@@ -38,7 +42,8 @@ def row_conditions(rows: Sequence[dict]) -> list[tuple[float, float]]:
 
 
 def is_reference_row(r: dict) -> bool:
-    return Condition(r["dtheta_deg"], r["mass_kg"], r["period_s"]).is_reference
+    """Whether the row's condition is the study's reference case."""
+    return is_reference_condition(r["dtheta_deg"], r["mass_kg"], r["period_s"])
 
 
 def select_rows(rows: Sequence[dict], **match) -> list[dict]:
