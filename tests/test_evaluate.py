@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ORV
 
 from orv_gym import ENV_IDS, evaluation
 from orv_gym.cli import evaluate
@@ -152,7 +153,7 @@ def test_two_by_one_grid_with_kth_list_and_plots(tmp_path):
 
 def _write_config(folder: Path, **extra) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    config = {"algo": "sac", "env_id": "orv_gym/ORVArm-v0",
+    config = {"algo": "sac", "env_id": ORV,
               "env_kwargs": {"action_mode": "residual", "agent_dt": 0.005}, **extra}
     (folder / "config.json").write_text(json.dumps(config))
 
@@ -207,14 +208,14 @@ def test_learned_model_is_evaluated_with_the_same_rollout(tmp_path):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     env_kwargs = {"action_mode": "residual", "agent_dt": 0.005}
-    env = gym.make("orv_gym/ORVArm-v0", **env_kwargs)
+    env = gym.make(ORV, **env_kwargs)
     model = sb3.SAC("MlpPolicy", env, learning_starts=10, batch_size=16, policy_kwargs={"net_arch": [16, 16]},
                     seed=0, device="cpu")
     model.learn(50)
     run = tmp_path / "run"
     _write_config(run)
     model.save(run / "best_model.zip")
-    venv = VecNormalize(DummyVecEnv([lambda: gym.make("orv_gym/ORVArm-v0", **env_kwargs)]))
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make(ORV, **env_kwargs)]))
     venv.reset()
     venv.save(run / "vecnormalize.pkl")
 

@@ -6,6 +6,7 @@ import json
 import zipfile
 
 import pytest
+from helpers import MVS, ORV
 
 from orv_gym import training
 from orv_gym.atomic_files import atomic_save
@@ -29,7 +30,7 @@ def tiny_hyperparams(tmp_path):
     return path
 
 
-def run(tmp_path, hp, algo, env="orv_gym/ORVArm-v0", steps=200, extra=()):
+def run(tmp_path, hp, algo, env=ORV, steps=200, extra=()):
     out = tmp_path / f"run_{algo}"
     code = train.main([
         "--env", env, "--algo", algo, "--timesteps", str(steps), "--hyperparams", str(hp),
@@ -38,8 +39,8 @@ def run(tmp_path, hp, algo, env="orv_gym/ORVArm-v0", steps=200, extra=()):
     return code, out
 
 
-@pytest.mark.parametrize("algo,env", [("sac", "orv_gym/ORVArm-v0"), ("td3", "orv_gym/MVSArm-v0"),
-                                      ("ppo", "orv_gym/ORVArm-v0")])
+@pytest.mark.parametrize("algo,env", [("sac", ORV), ("td3", MVS),
+                                      ("ppo", ORV)])
 def test_smoke_training_writes_a_complete_run_folder(tmp_path, tiny_hyperparams, algo, env):
     code, out = run(tmp_path, tiny_hyperparams, algo, env)
     assert code == 0

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import IDS, ORV
+from helpers import IDS, MVS, ORV
 
 import orv_gym  # noqa: F401
 from orv_gym.envs.sb3 import BatchedVecEnv
@@ -64,7 +64,7 @@ def test_batched_equals_separate_envs_bit_for_bit(env_id, mode):
 
 
 def test_vector_api_shapes_dtypes_and_seeding():
-    venv = gym.make_vec("orv_gym/MVSArm-v0", num_envs=4)
+    venv = gym.make_vec(MVS, num_envs=4)
     obs, info = venv.reset(seed=0)
     assert obs.shape == (4,) + venv.single_observation_space.shape and obs.dtype == np.float32
     assert venv.action_space.shape == (4, 2)
@@ -77,7 +77,7 @@ def test_vector_api_shapes_dtypes_and_seeding():
     other, _ = venv.reset(seed=1)
     assert not np.array_equal(other, obs)
     # per-env seeds: sub-env i of seed s is a single env seeded s + i
-    single = gym.make("orv_gym/MVSArm-v0")
+    single = gym.make(MVS)
     assert np.array_equal(single.reset(seed=2)[0], venv.reset(seed=[2, 3, 4, 5])[0][0])
 
 
