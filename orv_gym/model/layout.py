@@ -1,7 +1,8 @@
-"""Flat layouts shared by Python and the compiled model.
+"""Flat layouts shared by Python and the compiled model: parameter, state and quadrature vectors, status codes.
 
 The compiled model sees parameters as one float64 vector and the plant state
-as one float64 vector. The index constants here are module globals, which
+as one float64 vector; a step reports one of the ``STATUS_*`` codes
+(:data:`STATUS_NAMES` gives their text, for results and infos). The index constants here are module globals, which
 numba freezes into the compiled code.
 
 State vector (``n`` muscles, ``ns`` spools: 1 for the ORV, ``n`` for the MVS)::
