@@ -15,13 +15,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import _common  # noqa: F401  (puts this checkout's orv_gym first on sys.path, as the other benchmarks do)
 import numpy as np
 
 from orv_gym import simulation
 from orv_gym.atomic_files import atomic_write_text
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.params import SolverParams, preset
-from orv_gym.simulation import ArmTask, simulate_arm
+from orv_gym.simulation import simulate_arm
+from orv_gym.tasks import ArmTask
 
 OUT = Path(__file__).parent / "results" / "agreement.json"
 
