@@ -34,6 +34,7 @@ from ..params import CONTROLLER_LAWS, LPM, PRESETS, ControllerParams, ParameterE
 from ..simulation import SOLVERS, RunResult, simulate_arm, simulate_bench
 from ..tasks import ArmTask
 from ..text import fmt, one_line
+from .arguments import integer
 
 SCENARIOS = ("arm", "bench")
 MAX_UNITS = 16
@@ -41,7 +42,7 @@ MAX_PERIOD_S = 600.0  # every control instant is stored: keep the arrays a sane 
 MIN_CONTROL_STEPS = 10  # a shorter rise is not a trajectory on the control grid
 MAX_SERIES_POINTS = 1000
 
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "valve": "orv",
     "dtheta": 20.0,
     "mass": 2.2,
@@ -94,16 +95,6 @@ def _kth(text: str) -> float:
     return value
 
 
-def _units(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 2 <= value <= MAX_UNITS:
-        raise argparse.ArgumentTypeError(f"must be an integer from 2 to {MAX_UNITS}, got {text!r}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orv-simulate",
@@ -124,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="baseline law: corrected (default) or study (the study's printed law)")
     parser.add_argument("--qn", type=_positive_float, default=None, metavar="LPM",
                         help="valve nominal flow in l/min (default: the preset's)")
-    parser.add_argument("--units", type=_units, default=None, metavar="N",
+    parser.add_argument("--units", type=integer(2, MAX_UNITS), default=None, metavar="N",
                         help=f"number of muscle units, 2..{MAX_UNITS} (default 2)")
     parser.add_argument("--preset", choices=sorted(PRESETS), default=None, metavar="NAME",
                         help=f"parameter preset, one of {', '.join(sorted(PRESETS))} "

@@ -15,8 +15,15 @@ from typing import Any
 import numpy as np
 
 from .. import VALVES
+from ..result_rows import (
+    CSV_COLUMNS,
+    is_default_baseline,
+    is_reference_row,
+    mean_of,
+    policy_valve_pairs,
+    row_conditions,
+)
 from ..text import fmt
-from .rows import CSV_COLUMNS, is_default_baseline, is_reference_row, mean_of, policy_valve_pairs, row_conditions
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -115,7 +122,7 @@ def kth_table(rows: Sequence[dict]) -> str:
 
 
 def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str = "Evaluation summary",
-                     command: str = "", figures: Sequence[str] = ()) -> str:
+                     command: str = "", figures: Sequence[str | Path] = ()) -> str:
     parts = [f"# {title}", ""]
     if command:
         parts += [f"Command: `{command}`", ""]
