@@ -216,6 +216,26 @@ def recruitment_fidelity_section(grid_all: Sequence[dict], qn_all: Sequence[dict
                 line += cells(index.get((v, law, 1.0, d, m)))
             body.append(line)
     out += ["### Every condition of the grid (k_th = 1)", "", markdown_table(header, body), ""]
+    all_kths = sorted({r["kth"] for r in grid_all}, reverse=True)
+    if len(all_kths) > 1:
+        header = ["k_th", "valve"]
+        for law in laws:
+            header += [f"{law} re-slacks (conditions)", f"{law} max late (deg)", f"{law} mean dip (deg)",
+                       f"{law} mean dwell (s)", f"{law} mean IAE"]
+        body = []
+        for k in all_kths:
+            for v in valves:
+                line = [f"{k:g}", v.upper()]
+                for law in laws:
+                    sel = [r for r in grid_all if r["kth"] == k and r["valve"] == v and r["controller"] == law]
+                    counts = [r["reslack_count"] for r in sel if r["reslack_count"] is not None]
+                    lates = [r["late_error_deg"] for r in sel if r["late_error_deg"] is not None]
+                    line += [f"{fmt(sum(counts), 'g')} ({sum(c > 0 for c in counts)})",
+                             fmt(max(lates) if lates else None, ".2f"), fmt(mean_of(r["dip_deg"] for r in sel), ".2f"),
+                             fmt(mean_of(r["dwell_s"] for r in sel), ".3f"), fmt(mean_of(r["iae"] for r in sel))]
+                body.append(line)
+        out += [f"### Every k_th of the study's sweep over the grid ({len(conds)} conditions each; every row in "
+                "`results.csv`)", "", markdown_table(header, body), ""]
     ref = [r for r in grid_all if is_reference_row(r)]
     kths = sorted({r["kth"] for r in ref}, reverse=True)
     if ref:
