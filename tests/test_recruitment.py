@@ -182,3 +182,17 @@ def test_evaluate_writes_the_recruitment_columns(tmp_path):
         assert float(r["reslack_count"]) == expected["reslack_count"]
         assert float(r["late_error_deg"]) == pytest.approx(expected["late_error_deg"], abs=1e-9)
         assert float(r["dwell_s"]) == pytest.approx(expected["dwell_s"], abs=1e-9)
+
+
+def test_env_controller_kwarg_is_checked_and_reaches_the_baseline_policy():
+    import gymnasium as gym
+
+    import orv_gym
+    from orv_gym.baseline_policy import BaselinePolicy
+
+    gym.register_envs(orv_gym)
+    with pytest.raises(ValueError, match="'pid'"):
+        gym.make("orv_gym/ORVArm-v0", controller="pid")
+    env = gym.make("orv_gym/MVSArm-v0", controller="study")
+    assert BaselinePolicy.from_env(env).controller == "study"
+    assert env.unwrapped.mass_range == (1.4, 2.2)  # the benchmark task by default
