@@ -82,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study", choices=["paper"], help="paper: the study's parametric studies with the baseline")
     p.add_argument("--docs", default="docs", help="with --study: folder for reproduction.md and figures/ (default docs)")
     p.add_argument("--no-progress", action="store_true", help="no progress counter on stderr")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: process pool on this machine (default); ray: the jobs as Ray tasks (same results)")
+    p.add_argument("--ray-address", default=None,
+                   help="with --backend ray: cluster to join (default: RAY_ADDRESS, else an embedded local Ray)")
     return p
 
 
@@ -157,7 +161,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    command = "python evaluate.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    from orv_gym.sweeps.evaluate_ray import without_backend_flags  # no Ray import
+
+    command = "python evaluate.py " + " ".join(
+        shlex.quote(a) for a in without_backend_flags(argv if argv is not None else sys.argv[1:]))
 
     # 1. resolve everything: any error here exits 2 and nothing has been written
     valves = [v.strip().lower() for v in args.valves.split(",") if v.strip()]
@@ -182,6 +189,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not specs:
         parser.error("no policy to evaluate on the requested valves")
     show = not args.no_progress
+    run_jobs = E.run_jobs
+    if args.backend == "ray":
+        from orv_gym.sweeps import SweepError, backend, evaluate_ray
+
+        try:
+            backend.init(args.ray_address)
+        except SweepError as exc:
+            parser.error(str(exc))
+        run_jobs = evaluate_ray.run_jobs
 
     # 2. run
     traj_for = [E.trajectory_condition(conditions)]
@@ -201,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 trajectories_for=[ref])
         if "orv" in valves:
             extra.append((E.run_bench, ()))
-    results, extra_results = E.run_jobs(jobs, workers=args.workers, progress=show, extra=extra)
+    results, extra_results = run_jobs(jobs, workers=args.workers, progress=show, extra=extra)
     rows = [r for res in results for r in res.rows]
     trajectories = [t for res in results for t in res.trajectories]
     grid_rows = [r for r in rows if r["experiment"] == "grid"]
