@@ -64,17 +64,18 @@ def init(address: str | None = None, num_cpus: int | None = None, quiet: bool = 
 
     If Ray is already initialised (a test fixture, a notebook) it is used as is.
     """
+    address = resolve_address(address)
+    if address is not None:
+        _probe(address)  # before anything else: a wrong address is an error even if Ray already runs here
     import ray
 
     if ray.is_initialized():
         return ray
-    address = resolve_address(address)
     kwargs = dict(runtime_env=_runtime_env(), log_to_driver=not quiet, include_dashboard=False,
                   configure_logging=True, logging_level="ERROR")
     if address is None:
         kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
     else:
-        _probe(address)
         kwargs["address"] = address
         kwargs.pop("include_dashboard")
     try:

@@ -115,6 +115,8 @@ def train_seed(args: dict[str, Any], seed: int, folder: str) -> dict[str, Any]:
         pass
     path = Path(folder)
     config, latest = _state(path)
+    if config is not None:
+        _remove_orphan_temp_files(path)
     resumed_from = None
     started = time.perf_counter()
     if config is not None and latest is not None:
@@ -131,6 +133,16 @@ def train_seed(args: dict[str, Any], seed: int, folder: str) -> dict[str, Any]:
     train_s = time.perf_counter() - started
     return {"seed": seed, "folder": str(path), "resumed_from_timesteps": resumed_from,
             "train_wall_s": train_s, "pid": os.getpid(), "evaluation": evaluate_seed(path)}
+
+
+def _remove_orphan_temp_files(folder: Path) -> None:
+    """A worker killed inside an atomic write leaves its temporary file (``.<name>.<random>...``, never the
+    real name): remove those before the retry writes its own."""
+    for sub in (folder, folder / "checkpoints"):
+        if sub.is_dir():
+            for p in sub.iterdir():
+                if p.is_file() and p.name.startswith("."):
+                    p.unlink()
 
 
 def evaluate_seed(folder: Path) -> list[dict[str, Any]]:
