@@ -471,7 +471,8 @@ def run_search(s: dict[str, Any], resume: bool = False, progress: bool = True, a
             trainable,
             param_space={d.name: d.tune() for d in s["dims"]},
             tune_config=tune.TuneConfig(metric="objective", mode="min", search_alg=searcher, scheduler=scheduler,
-                                        num_samples=int(s["trials"]), max_concurrent_trials=concurrency),
+                                        num_samples=int(s["trials"]), max_concurrent_trials=concurrency,
+                                        reuse_actors=True),
             run_config=tune.RunConfig(name=s["name"], storage_path=s["out"], verbose=0, callbacks=[callback],
                                       log_to_file=True),
         )
