@@ -11,13 +11,18 @@ cache warm: a warm-up process runs first), so the three modes start equal:
   Ray run tried, each evaluated on the same validation conditions by the
   same code (:func:`orv_gym.sweeps.search.baseline_trial`'s roll-outs), in a
   plain loop.
+The seeds are also measured with a 10 x larger budget (``seeds_medium``,
+3000 steps per seed, still minutes), to show the scaling once the work per
+task outweighs a worker's start-up (its imports: torch, SB3, numba's cache).
+
 * ``ray, 1 worker`` and ``ray, 2 workers``: an embedded Ray instance with
   ``num_cpus`` = 1 or 2. Seeds: ``train.py --seeds 0-3 --backend ray``.
   Search: ``python -m orv_gym.sweeps.search`` with the FIFO scheduler (no
   early stopping, so every mode does the same work; ASHA is measured
   separately, as information).
 
-Recorded per run: the wall time of the workload (from just before the sweep
+Every measurement is repeated ``--repeats`` times (default 2, interleaved) and
+the medians are reported. Recorded per run: the wall time of the workload (from just before the sweep
 call to its return, Ray's start-up included) and Ray's start-up time alone.
 Ray's overhead per trial (or per seed) = (wall with Ray on 1 worker - Ray
 start-up - sequential wall) / trials: what Ray's task / Tune machinery adds
@@ -34,6 +39,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -46,8 +52,8 @@ default:
   sac: {learning_starts: 50, buffer_size: 5000, batch_size: 32, policy_kwargs: {net_arch: [16, 16]},
         env_kwargs: {action_mode: residual, agent_dt: 0.005}}
 """
-SETTINGS = {"full": {"seeds": 4, "timesteps": 300, "trials": 24},
-            "quick": {"seeds": 2, "timesteps": 200, "trials": 4}}
+SETTINGS = {"full": {"seeds": 4, "timesteps": 300, "trials": 24, "medium_timesteps": 3000},
+            "quick": {"seeds": 2, "timesteps": 200, "trials": 4, "medium_timesteps": 400}}
 
 
 # ---------------------------------------------------------------------------
@@ -67,8 +73,11 @@ def _child(kind: str, mode: str, workers: int, work: Path, settings: dict, kths:
         t = time.perf_counter()
         backend.init(num_cpus=workers)
         ray_init_s = time.perf_counter() - t
-    if kind == "seeds":
+    if kind in ("seeds", "seeds_medium"):
         import train
+
+        if kind == "seeds_medium":
+            settings = {**settings, "timesteps": settings["medium_timesteps"]}
 
         hp = work / "tiny.yml"
         hp.write_text(TINY)
@@ -78,6 +87,9 @@ def _child(kind: str, mode: str, workers: int, work: Path, settings: dict, kths:
                 "--out", str(work / f"seeds_{mode}_{workers}")]
         assert train.main(argv) == 0
         units = settings["seeds"]
+        summary = json.loads((work / f"seeds_{mode}_{workers}" / "summary.json").read_text())
+        # each seed's own training wall time: longer with 2 workers only if the 2 tasks share less than 2 cores
+        out["per_seed_train_wall_s"] = [p["train_wall_s"] for p in summary["per_seed"]]
     elif kind in ("search", "search_asha"):
         if mode == "ray":
             name = f"{kind}_{workers}"
@@ -136,6 +148,7 @@ def _run_child(kind, mode, workers, work, settings, kths=None) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--repeats", type=int, default=2, help="interleaved repeats; the medians are reported")
     p.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "bench_sweeps.json"))
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -150,21 +163,24 @@ def main(argv=None) -> int:
     try:
         # warm-up: numba cache, torch, Ray's first start (not timed)
         _run_child("search", "ray", 2, work / "warm", {**settings, "trials": 2})
-        for kind in ("seeds", "search"):
-            ray_runs = {}
-            for workers in (1, 2):
-                d = work / f"{kind}_{workers}"
+        for repeat in range(args.repeats):
+            for kind in ("seeds", "search", "seeds_medium"):
+                ray_runs = {}
+                for workers in (1, 2):
+                    d = work / f"{kind}_{workers}_{repeat}"
+                    d.mkdir(parents=True)
+                    r = _run_child(kind, "ray", workers, d, settings)
+                    r["repeat"] = repeat
+                    ray_runs[workers] = r
+                    runs.append(r)
+                    print(f"{kind:12s} ray {workers} worker(s): {r['wall_s']:7.1f} s (Ray start {r['ray_init_s']:.1f} s)"
+                          f"  load {r['load_before'][0]:.1f}", flush=True)
+                d = work / f"{kind}_seq_{repeat}"
                 d.mkdir(parents=True)
-                r = _run_child(kind, "ray", workers, d, settings)
-                ray_runs[workers] = r
+                r = _run_child(kind, "sequential", 1, d, settings, ray_runs[1].get("kths"))
+                r["repeat"] = repeat
                 runs.append(r)
-                print(f"{kind:7s} ray  {workers} worker(s): {r['wall_s']:7.1f} s (Ray start {r['ray_init_s']:.1f} s)",
-                      flush=True)
-            d = work / f"{kind}_seq"
-            d.mkdir(parents=True)
-            r = _run_child(kind, "sequential", 1, d, settings, ray_runs[1].get("kths"))
-            runs.append(r)
-            print(f"{kind:7s} sequential, no Ray: {r['wall_s']:7.1f} s", flush=True)
+                print(f"{kind:12s} sequential, no Ray: {r['wall_s']:7.1f} s  load {r['load_before'][0]:.1f}", flush=True)
         d = work / "asha"
         d.mkdir(parents=True)
         r = _run_child("search_asha", "ray", 2, d, settings)
@@ -174,10 +190,15 @@ def main(argv=None) -> int:
         shutil.rmtree(work, ignore_errors=True)
 
     def pick(kind, mode, workers):
-        return next(r for r in runs if r["kind"] == kind and r["mode"] == mode and r["workers"] == workers)
+        """The median over the repeats (wall and Ray start-up separately)."""
+        sel = [r for r in runs if r["kind"] == kind and r["mode"] == mode and r["workers"] == workers]
+        out = dict(sel[0])
+        for key in ("wall_s", "ray_init_s"):
+            out[key] = float(statistics.median(r[key] for r in sel))
+        return out
 
     summary = {}
-    for kind, unit in (("seeds", "seed"), ("search", "trial")):
+    for kind, unit in (("seeds", "seed"), ("search", "trial"), ("seeds_medium", "seed")):
         seq, r1, r2 = pick(kind, "sequential", 1), pick(kind, "ray", 1), pick(kind, "ray", 2)
         n = seq["units"]
         summary[kind] = {
@@ -194,7 +215,7 @@ def main(argv=None) -> int:
     summary["search_asha_2_workers"] = {"wall_s": asha["wall_s"], "complete_trials": asha["complete_trials"],
                                         "trials": asha["units"]}
     result = {
-        "settings": settings, "quick": args.quick,
+        "settings": settings, "quick": args.quick, "repeats": args.repeats,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0]},
         "versions": _versions(), "summary": summary, "runs": runs,
         "notes": "wall_s: the workload from just before the sweep call to its return, Ray's start-up included; "

@@ -257,7 +257,7 @@ def test_kth_search_best_is_the_best_of_the_trials(ray_local, tmp_path):
     T.check_algo_kwargs(T.algorithm("sac"), {k: v for k, v in hp.items()
                                              if k not in ("env_kwargs", "n_timesteps", "n_envs", "policy")})
     # the experiment folder resumes (nothing left to run: same best)
-    assert search.main(["--out", str(out), "--name", "kth", "--resume", "--valve", "mvs", "--no-progress"]) == 0
+    assert search.main(["--out", str(out), "--name", "kth", "--resume", "--no-progress"]) == 0
     assert json.loads((exp / "best.json").read_text())["best"]["params"] == best["params"]
 
 
@@ -324,3 +324,15 @@ def test_a_killed_worker_is_retried_and_resumes_from_its_checkpoint(ray_local, t
         config = json.loads((folder / "config.json").read_text())
         assert config["seed"] == s and config["timesteps"] == steps
     assert _no_temp_files(root)
+
+
+def test_an_interrupted_local_sweep_resumes(tmp_path, tiny):
+    """--backend local (no Ray): a seed without its final model is resumed by train.py --resume ROOT."""
+    root = tmp_path / "sweep"
+    assert train.main(_train_argv(tiny, root, extra=["--seeds", "0-1"])) == 0
+    (root / "seed_1" / "model.zip").unlink()  # as if the sweep had been killed before seed 1's end
+    assert train.main(["--resume", str(root), "--no-progress"]) == 0
+    per_seed = {p["seed"]: p for p in json.loads((root / "summary.json").read_text())["per_seed"]}
+    assert per_seed[0]["resumed_from_timesteps"] is None  # complete: kept as it was
+    assert per_seed[1]["resumed_from_timesteps"] == 200
+    assert zipfile.is_zipfile(root / "seed_1" / "model.zip")

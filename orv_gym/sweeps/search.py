@@ -74,7 +74,7 @@ class Dimension:
     def describe(self) -> str:
         if self.kind == "choice":
             return "|".join(str(c) for c in self.choices)
-        return f"{self.low:g}:{self.high:g}" + ("" if self.kind == "float" else f":{self.kind}")
+        return f"{self.low!r}:{self.high!r}" + ("" if self.kind == "float" else f":{self.kind}")
 
 
 # ---------------------------------------------------------------------------
@@ -342,7 +342,18 @@ def resolve(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[s
     import yaml
 
     cfg: dict[str, Any] = {}
-    if args.config:
+    if args.resume:  # the settings the search started with (search.json), flags may not change them
+        if not args.name:
+            raise SweepError("--resume needs the --name of the search (its folder under --out)")
+        saved_file = Path(args.out or DEFAULTS["out"]).resolve() / args.name / "search.json"
+        try:
+            saved = json.loads(saved_file.read_text())
+        except (OSError, json.JSONDecodeError):
+            raise SweepError(f"--resume: {str(saved_file.parent)!r} holds no search to resume") from None
+        cfg = {k: saved[k] for k in CONFIG_KEYS if saved.get(k) is not None and k != "param"}
+        cfg["param_dims"] = [parse_dimension(f"{k}={v}") for k, v in saved.get("space", {}).items()]
+        args.param = None
+    elif args.config:
         try:
             cfg = yaml.safe_load(Path(args.config).read_text()) or {}
         except (OSError, yaml.YAMLError) as exc:
