@@ -6,6 +6,7 @@
     python evaluate.py --grid reference --kth 1,0.9,0.8 --valves mvs
     python evaluate.py --dtheta 20 30 --mass 2.2 --out /tmp/eval
     python evaluate.py --study paper                      # the study's parametric studies -> docs/reproduction.md
+    python evaluate.py --grid fine --backend ray          # the episodes as Ray tasks (same results; orv_gym/sweeps)
 
 Every policy goes through the same environment roll-out and the same metric
 code (orv_gym/evaluation.py). Outputs in --out: results.csv (one row per

@@ -2,6 +2,7 @@
 
     python train.py --env orv_gym/ORVArm-v0 --algo sac --timesteps 200000 --seed 0 --out runs/orv_sac
     python train.py --resume runs/orv_sac            # continue from the last checkpoint
+    python train.py --algo sac --seeds 0-4 --backend ray --out runs/orv_sac_seeds   # 5 seeds on Ray (orv_gym/sweeps)
     tensorboard --logdir runs/orv_sac/tb
 
 Defaults per env id and algorithm live in agents/hyperparams.yml (env kwargs
@@ -57,6 +58,8 @@ def main(argv=None) -> int:
             if args.resume:
                 return S.resume_seeds(args.resume, args.backend, args.ray_address, progress=not args.no_progress)
             return S.train_seeds(args, S.parse_seeds(args.seeds), args.backend, args.ray_address)
+        if args.backend != "local" or args.ray_address:
+            raise SweepError("--backend ray / --ray-address run several seeds: add --seeds (e.g. --seeds 0-4)")
         if args.resume:
             return resume(args)
         return train(args)

@@ -336,3 +336,10 @@ def test_an_interrupted_local_sweep_resumes(tmp_path, tiny):
     assert per_seed[0]["resumed_from_timesteps"] is None  # complete: kept as it was
     assert per_seed[1]["resumed_from_timesteps"] == 200
     assert zipfile.is_zipfile(root / "seed_1" / "model.zip")
+
+
+def test_backend_ray_without_seeds_is_refused(tmp_path, tiny, capsys):
+    out = tmp_path / "out"
+    assert train.main(_train_argv(tiny, out, extra=["--backend", "ray"])) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert not out.exists()

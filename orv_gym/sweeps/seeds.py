@@ -105,14 +105,19 @@ def train_seed(args: dict[str, Any], seed: int, folder: str) -> dict[str, Any]:
     TensorBoard and evaluation logs are from the dead attempt and are removed
     so that the folder ends up exactly as a single run writes it.
     """
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one CPU per seed (Ray reserves one): no oversubscription
+    try:
+        return _train_seed(args, seed, folder)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_seed(args: dict[str, Any], seed: int, folder: str) -> dict[str, Any]:
     from orv_gym import training as T
 
-    try:
-        import torch
-
-        torch.set_num_threads(1)  # one CPU per seed (Ray reserves one): no oversubscription, same numbers
-    except ImportError:  # pragma: no cover
-        pass
     path = Path(folder)
     config, latest = _state(path)
     if config is not None:
