@@ -343,3 +343,23 @@ def test_backend_ray_without_seeds_is_refused(tmp_path, tiny, capsys):
     assert train.main(_train_argv(tiny, out, extra=["--backend", "ray"])) == 2
     assert "--seeds" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_objective_with_the_efficiency_constraint():
+    assert search._objective(0.002, 0.5, None) == (0.002, True)
+    assert search._objective(0.002, 0.6, 0.55) == (0.002, True)
+    worse, feasible = search._objective(0.001, 0.50, 0.55)
+    assert not feasible and worse == pytest.approx(0.001 + 1.0 + 0.05)
+    assert search._objective(0.001, None, 0.55)[0] == pytest.approx(2.001)  # a failed roll-out: infeasible
+
+
+def test_search_from_a_config_file(ray_local, tmp_path):
+    cfg = tmp_path / "search.yml"
+    cfg.write_text("target: baseline\nvalve: orv\ntrials: 2\nscheduler: median\nmin_efficiency: 0.5\n"
+                   "space:\n  kth: {low: 0.8, high: 1.0}\n")
+    out = tmp_path / "out"
+    assert search.main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
+    saved = json.loads((out / "search_baseline_orv" / "search.json").read_text())
+    assert saved["space"] == {"kth": "0.8:1.0"} and saved["min_efficiency"] == 0.5
+    best = json.loads((out / "search_baseline_orv" / "best.json").read_text())
+    assert "efficiency >= 0.5" in best["objective"] and 0.8 <= best["best"]["params"]["kth"] <= 1.0

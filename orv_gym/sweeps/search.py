@@ -371,7 +371,7 @@ def resolve(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[s
             raise SweepError(f"--config {args.config!r}: unknown option(s) {unknown}; known: {sorted(CONFIG_KEYS)} "
                              "and space")
     s: dict[str, Any] = dict(DEFAULTS)
-    s.update({k: v for k, v in cfg.items() if v is not None})
+    s.update({k: v for k, v in cfg.items() if v is not None and k in CONFIG_KEYS})
     s.update({k: v for k, v in vars(args).items() if v is not None and k in CONFIG_KEYS})
     target = str(s["target"]).lower()
     s["target"] = target
@@ -581,6 +581,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     print(f"best: {best['params']} objective {best['objective']:.6g} (IAE {best['iae']:.6g}, efficiency "
           f"{best['efficiency'] if best['efficiency'] is None else format(best['efficiency'], '.4f')})")
+    if not best["feasible"]:
+        print(f"note: no trial met the efficiency constraint (efficiency >= {s['min_efficiency']}); "
+              "the best is the one that missed it least", file=sys.stderr)
     print(f"wrote {exp / 'best_hyperparams.yml'}, {exp / 'best.json'}, {exp / 'trials.json'}")
     return 0
 
