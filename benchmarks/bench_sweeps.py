@@ -62,7 +62,7 @@ SETTINGS = {"full": {"seeds": 4, "timesteps": 300, "trials": 24, "medium_timeste
 
 def _child(kind: str, mode: str, workers: int, work: Path, settings: dict, kths: list[float] | None) -> dict:
     sys.path.insert(0, str(REPO))
-    import train  # noqa: F401  (imports done before the clock starts)
+    import train
     from orv_gym import evaluation as E  # noqa: F401
     from orv_gym.sweeps import backend, search
 
@@ -133,7 +133,7 @@ def _sequential_trial(kth: float, setup: dict) -> list[dict]:
 def _run_child(kind, mode, workers, work, settings, kths=None) -> dict:
     payload = json.dumps({"kind": kind, "mode": mode, "workers": workers, "work": str(work), "settings": settings,
                           "kths": kths})
-    proc = subprocess.run([sys.executable, __file__, "--child", payload], cwd=REPO, capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, __file__, "--child", payload], check=False, cwd=REPO, capture_output=True, text=True,
                           timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{kind}/{mode}/{workers} failed:\n{proc.stderr[-3000:]}")

@@ -25,10 +25,10 @@ sys.path.insert(0, str(REPO))
 pytest.importorskip("ray")
 pytest.importorskip("optuna")
 
-import evaluate  # noqa: E402
-import train  # noqa: E402
-from orv_gym import training as T  # noqa: E402
-from orv_gym.sweeps import SweepError, search, seeds, stats  # noqa: E402
+import evaluate
+import train
+from orv_gym import training as T
+from orv_gym.sweeps import SweepError, search, seeds, stats
 
 TINY = """
 default:
@@ -119,7 +119,7 @@ def test_the_local_paths_do_not_import_ray(tmp_path):
         "assert rc == 0; bad = [m for m in sys.modules if m == 'ray' or m.startswith(('ray.', 'optuna'))]; "
         "assert not bad, bad; print('ok')"
     )
-    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-c", code], check=False, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip().endswith("ok")
 
@@ -363,3 +363,30 @@ def test_search_from_a_config_file(ray_local, tmp_path):
     assert saved["space"] == {"kth": "0.8:1.0"} and saved["min_efficiency"] == 0.5
     best = json.loads((out / "search_baseline_orv" / "best.json").read_text())
     assert "efficiency >= 0.5" in best["objective"] and 0.8 <= best["best"]["params"]["kth"] <= 1.0
+
+
+@pytest.mark.slow
+def test_algorithm_search_writes_an_entry_train_accepts(ray_local, tmp_path, tiny):
+    out = tmp_path / "search"
+    assert search.main(["--target", "sac", "--hyperparams", str(tiny), "--param", "learning_rate=1e-4:1e-3:log",
+                        "--param", "batch_size=16|32", "--timesteps", "200", "--report-every", "100",
+                        "--trials", "2", "--out", str(out), "--name", "sac", "--no-progress"]) == 0
+    best = json.loads((out / "sac" / "best.json").read_text())["best"]
+    hp_file = out / "sac" / "best_hyperparams.yml"
+    hp = T.load_hyperparams(hp_file, "orv_gym/ORVArm-v0", "sac")
+    assert hp["learning_rate"] == best["params"]["learning_rate"] and hp["batch_size"] in (16, 32)
+    run = tmp_path / "run"
+    assert train.main(_train_argv(hp_file, run, steps=100)) == 0  # train.py takes it as it is
+    assert json.loads((run / "config.json").read_text())["algo_kwargs"]["learning_rate"] == hp["learning_rate"]
+
+
+@pytest.mark.slow
+def test_evaluate_a_trained_policy_on_ray_equals_local(ray_local, tmp_path, tiny):
+    run = tmp_path / "run"
+    assert train.main(_train_argv(tiny, run, steps=200)) == 0
+    argv = ["--policies", f"baseline,{run}", "--valves", "orv", "--dtheta", "20,30", "--mass", "2.2",
+            "--workers", "2", "--no-progress"]
+    local, remote = tmp_path / "local" / "out", tmp_path / "ray" / "out"
+    assert evaluate.main([*argv, "--out", str(local)]) == 0
+    assert evaluate.main([*argv, "--out", str(remote), "--backend", "ray"]) == 0
+    assert (local / "results.csv").read_bytes() == (remote / "results.csv").read_bytes()

@@ -71,8 +71,8 @@ def init(address: str | None = None, num_cpus: int | None = None, quiet: bool = 
 
     if ray.is_initialized():
         return ray
-    kwargs = dict(runtime_env=_runtime_env(), log_to_driver=not quiet, include_dashboard=False,
-                  configure_logging=True, logging_level="ERROR")
+    kwargs = {"runtime_env": _runtime_env(), "log_to_driver": not quiet, "include_dashboard": False,
+              "configure_logging": True, "logging_level": "ERROR"}
     if address is None:
         kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
     else:

@@ -12,7 +12,8 @@ they do not change a number). Ray must be initialised first
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 BACKEND_FLAGS = ("--backend", "--ray-address")
 

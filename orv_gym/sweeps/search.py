@@ -35,9 +35,10 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from . import SweepError
 
@@ -233,7 +234,7 @@ def algorithm_trial(config: dict[str, Any], setup: dict[str, Any]) -> None:
     model = cls(policy, env, seed=seed, device="cpu", verbose=0, **T.T_kwargs(hp))
     eval_kwargs = {k: v for k, v in env_kwargs.items() if k not in E.FORCED_ENV_KWARGS + E.RANDOMIZATION_ENV_KWARGS}
     conditions = [E.Condition(r, m) for r, m in setup["conditions"]]
-    eval_env = E._make_env(setup["env_id"], eval_kwargs, conditions)  # noqa: SLF001 - the evaluation's own env
+    eval_env = E._make_env(setup["env_id"], eval_kwargs, conditions)
 
     def act(obs, first):
         o = env.normalize_obs(obs) if normalize else obs

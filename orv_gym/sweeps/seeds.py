@@ -158,7 +158,7 @@ def evaluate_seed(folder: Path) -> list[dict[str, Any]]:
     spec = E.parse_policy(str(folder / "model.zip"))
     valve = spec.valves(list(E.VALVES))[0]
     conditions = tuple(E.Condition(float(c["dtheta_deg"]), float(c["mass_kg"])) for c in config["eval_conditions"])
-    E._MODEL_CACHE.clear()  # noqa: SLF001 - a retrained folder at the same path must be reloaded
+    E._MODEL_CACHE.clear()
     result = E.run_job(E.Job(spec, valve, conditions))
     keep = ("dtheta_deg", "mass_kg", "iae", "efficiency", "status")
     return [{k: r[k] for k in keep} for r in result.rows]
@@ -356,8 +356,8 @@ def summary_markdown(data: dict[str, Any]) -> str:
         return "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
 
     lines = [f"# Multi-seed summary: {data['algo']} on {data['env']}", "",
-             f"{len(data['seeds'])} seed(s) {data['seeds']}, {len(data['conditions'])} evaluation condition(s); "
-             f"{data['model']}. {data['convention']}.", ""]
+             (f"{len(data['seeds'])} seed(s) {data['seeds']}, {len(data['conditions'])} evaluation condition(s); "
+              f"{data['model']}. {data['convention']}."), ""]
     if data["failed_seeds"]:
         lines += [f"Failed seeds: {', '.join(data['failed_seeds'])}", ""]
     if data["seeds"]:
