@@ -78,8 +78,10 @@ def seed_folder(root: Path, seed: int) -> Path:
 # one seed (plain function; a Ray task with --backend ray)
 
 
-def _train_args(args: dict[str, Any], seed: int, folder: Path) -> argparse.Namespace:
-    return argparse.Namespace(**{**args, "seed": seed, "out": str(folder), "resume": None, "no_progress": True})
+def _train_args(args: dict[str, Any], seed: int, folder: Path, **extra: Any) -> argparse.Namespace:
+    """train.py's whole namespace for one seed (every attribute train.py defines: train / resume may read any)."""
+    return argparse.Namespace(**{**args, "seed": seed, "out": str(folder), "resume": None, "no_progress": True,
+                                 "seeds": None, "backend": "local", "ray_address": None, **extra})
 
 
 def _state(folder: Path) -> tuple[dict | None, dict | None]:
@@ -127,7 +129,7 @@ def _train_seed(args: dict[str, Any], seed: int, folder: str) -> dict[str, Any]:
     if config is not None and latest is not None:
         if not is_complete(path):
             resumed_from = int(latest["timesteps"])
-            T.resume(argparse.Namespace(resume=str(path), timesteps=None, no_progress=True))
+            T.resume(_train_args(args, seed, path, resume=str(path), timesteps=None))
     else:
         if config is not None:  # died before the first checkpoint: nothing to resume from
             for name in ("config.json",):
