@@ -2,6 +2,7 @@
 
     orv-train --env orv_gym/ORVArm-v0 --algo sac --timesteps 200000 --seed 0 --out runs/orv_sac
     orv-train --resume runs/orv_sac            # continue from the last checkpoint
+    orv-train --algo sac --seeds 0-4 --backend ray --out runs/orv_sac_seeds   # 5 seeds on Ray (orv_gym.sweeps)
     tensorboard --logdir runs/orv_sac/tb
 
 Defaults per env id and algorithm ship with the package (orv_gym/hyperparams.yml,
@@ -18,6 +19,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from ..sweeps import SweepError
 from ..training import TrainingError, resume, train
 
 
@@ -39,6 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default: runs/<env>_<algo>_<seed>)")
     p.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    # sweeps (orv_gym.sweeps): several seeds of one configuration, locally or on Ray
+    p.add_argument("--seeds", default=None,
+                   help="train several seeds into --out/seed_<N> (e.g. 0-4 or 0,2,7) and summarize them")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="with --seeds: local (one after the other) or ray (one Ray task per seed)")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster to join (default: RAY_ADDRESS, else an embedded local instance)")
     return p
 
 
@@ -49,10 +58,25 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     try:
+        if args.seeds is not None or (args.resume and _is_sweep(args.resume)):
+            from ..sweeps import seeds
+
+            if args.resume:
+                return seeds.resume_seeds(args.resume, args.backend, args.ray_address, progress=not args.no_progress)
+            return seeds.train_seeds(args, seeds.parse_seeds(args.seeds), args.backend, args.ray_address)
+        if args.backend != "local" or args.ray_address:
+            raise SweepError("--backend ray / --ray-address run several seeds: add --seeds (e.g. --seeds 0-4)")
         return resume(args) if args.resume else train(args)
-    except TrainingError as exc:
+    except (TrainingError, SweepError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _is_sweep(path: str) -> bool:
+    """A multi-seed root folder (its manifest seeds.json), not a single run."""
+    from pathlib import Path
+
+    return (Path(path) / "seeds.json").is_file()
 
 
 if __name__ == "__main__":
