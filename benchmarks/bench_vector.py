@@ -97,8 +97,9 @@ CASES = {
     "direct_random": ("direct", "random"),
 }
 TARGET_N = 64
-TARGET_VS_SYNC = 10.0  # batched / SyncVectorEnv over the single env
-TARGET_VS_PENDULUM = 2.0  # batched / SyncVectorEnv over Pendulum-v1
+# issue 12: (case, what the batched env is compared with) -> the least ratio
+TARGETS = {("residual_zero", "sync_pendulum"): 1.2, ("direct_random", "sync_ours"): 2.5}
+THRESHOLD_NS = (1, 2, 4, 8, 16, 32, 64)  # parallel-threshold section: serial vs parallel kernel
 SEED = 0
 
 SB3_ENV_KWARGS = {"action_mode": "residual", "agent_dt": 0.005}
@@ -108,7 +109,7 @@ SB3_CONFIGS = (  # (algorithm, n_envs)
     ("PPO", 2),
     ("PPO", 8),
 )
-SB3_VEC = ("batched", "subproc")
+SB3_VEC = ("batched", "dummy", "pendulum")  # ours batched, ours in DummyVecEnv, Pendulum-v1 in DummyVecEnv
 
 # per measurement: T_N = max(min_vector_steps, env_steps / N) vector steps, per case (Pendulum-v1 as
 # residual_zero). direct_random costs ~10x more per step (the physics dominates, resets do not matter),
@@ -116,11 +117,11 @@ SB3_VEC = ("batched", "subproc")
 SETTINGS = {
     "full": {"env_steps": {"residual_zero": 64_000, "direct_random": 16_000},
              "min_vector_steps": {"residual_zero": 1000, "direct_random": 250},
-             "warmup_vector_steps": 20, "repeats": 3,
+             "warmup_vector_steps": 20, "repeats": 3, "threshold_vector_steps": 200,
              "sac_timesteps": 3000, "ppo_timesteps": 4096, "sb3_repeats": 3},
     "quick": {"env_steps": {"residual_zero": 2000, "direct_random": 500},
               "min_vector_steps": {"residual_zero": 50, "direct_random": 20},
-              "warmup_vector_steps": 5, "repeats": 2,
+              "warmup_vector_steps": 5, "repeats": 2, "threshold_vector_steps": 20,
               "sac_timesteps": 800, "ppo_timesteps": 1024, "sb3_repeats": 1},
 }
 SAC_LEARNING_STARTS = 500
@@ -204,7 +205,7 @@ def vector_steps_for(n: int, case: str, settings: dict) -> int:
 class Workload:
     """One vector env, its seed and its pre-drawn actions (fixed across repeats, so every repeat does the same work)."""
 
-    def __init__(self, kind: str, case: str, n: int, steps: int) -> None:
+    def __init__(self, kind: str, case: str, n: int, steps: int, parallel: bool | None = None) -> None:
         self.kind, self.case, self.n, self.steps = kind, case, n, steps
         self.key = f"{case}/{kind}/N={n}" if kind != "pendulum" else f"pendulum/N={n}"
         if kind == "pendulum":
@@ -213,7 +214,7 @@ class Workload:
         else:
             mode, policy = CASES[case]
             if kind == "batched":
-                self.env = gym.make_vec(ENV_ID, num_envs=n, action_mode=mode)
+                self.env = gym.make_vec(ENV_ID, num_envs=n, action_mode=mode, parallel=parallel)
                 if not isinstance(self.env, V.MuscleArmVectorEnv):
                     raise RuntimeError(f"{ENV_ID} did not give the batched env (got {type(self.env).__name__})")
             elif kind == "sync":
@@ -284,7 +285,7 @@ def kernel_share(w: Workload) -> dict:
 
     def timed_step_batch(*args):
         t0 = time.perf_counter()
-        original(*args)
+        original(*args)  # serial or parallel, as the env chose
         spent[0] += time.perf_counter() - t0
         spent[1] += 1
 
@@ -365,8 +366,47 @@ def env_section(settings: dict) -> dict:
                 "batched_kernel_fraction": b["kernel"]["kernel_fraction"],
                 "kernel_only_over_sync_pendulum":
                     b["kernel"]["kernel_only_env_steps_per_s"] / p["env_steps_per_s_median"],
+                "batched_parallel_kernel": by_key[f"{case}/batched/N={n}"].env.parallel,
+                # ceilings: zero Python overhead in the batched env / zero physics in both
+                "ceiling_vs_sync_ours_free_python": (1e6 / s["env_steps_per_s_median"])
+                    / b["kernel"]["kernel_us_per_env_step"],
+                "ceiling_vs_sync_ours_free_physics": max(
+                    1e6 / s["env_steps_per_s_median"] - b["kernel"]["kernel_us_per_env_step"]
+                    * (2.0 if by_key[f"{case}/batched/N={n}"].env.parallel else 1.0), 0.0)
+                    / b["kernel"]["other_us_per_env_step"],
             })
     return {"build_s": build_s, "warmup_s": warmup_s, "batched_equals_sync_final_obs": same, "workloads": results, "table": table}
+
+
+def threshold_section(settings: dict) -> dict:
+    """Serial vs parallel kernel (the same batched env otherwise), per N and case: where parallel pays."""
+    rows = []
+    steps = settings["threshold_vector_steps"]
+    for case in CASES:
+        for n in THRESHOLD_NS:
+            ws = {par: Workload("batched", case, n, steps, parallel=par) for par in (False, True)}
+            for w in ws.values():
+                w.run(settings["warmup_vector_steps"])
+            rates = {False: [], True: []}
+            for _ in range(settings["repeats"]):
+                for par, w in ws.items():
+                    rates[par].append(w.run()["env_steps_per_s"])
+            same = bool(np.array_equal(ws[False].last_obs, ws[True].last_obs))
+            serial, parallel = statistics.median(rates[False]), statistics.median(rates[True])
+            rows.append({"case": case, "num_envs": n, "serial_env_steps_per_s": serial,
+                         "parallel_env_steps_per_s": parallel, "parallel_over_serial": parallel / serial,
+                         "same_final_obs": same})
+            print(f"   threshold {case} N={n}: serial {serial:,.0f}, parallel {parallel:,.0f} env-steps/s "
+                  f"({parallel / serial:.2f}x), same obs {same} (load {load_average()})", flush=True)
+    crossover = {}
+    for case in CASES:
+        wins = [r["num_envs"] for r in rows if r["case"] == case and r["parallel_over_serial"] > 1.0]
+        # the smallest N from which parallel wins at every measured larger N
+        ns = [r["num_envs"] for r in rows if r["case"] == case]
+        first = next((n for n in ns if all(m in wins for m in ns if m >= n)), None)
+        crossover[case] = first
+    return {"rows": rows, "crossover": crossover, "parallel_min_envs_in_code": V.PARALLEL_MIN_ENVS,
+            "numba_threads": numba.config.NUMBA_NUM_THREADS}
 
 
 # ---------------------------------------------------------------------------
@@ -386,6 +426,10 @@ def make_sb3_env(vec: str, n_envs: int):
     if vec == "subproc":
         return make_vec_env(ENV_ID, n_envs=n_envs, seed=SEED, vec_env_cls=SubprocVecEnv,
                             env_kwargs=dict(SB3_ENV_KWARGS))
+    if vec == "dummy":
+        return make_vec_env(ENV_ID, n_envs=n_envs, seed=SEED, env_kwargs=dict(SB3_ENV_KWARGS))
+    if vec == "pendulum":
+        return make_vec_env(PENDULUM, n_envs=n_envs, seed=SEED)
     raise ValueError(vec)
 
 
@@ -473,11 +517,15 @@ def sb3_section(settings: dict) -> dict:
     comparison = []
     for algo, n in SB3_CONFIGS:
         b = results[f"{algo}/batched/n_envs={n}"]
-        s = results[f"{algo}/subproc/n_envs={n}"]
+        d = results[f"{algo}/dummy/n_envs={n}"]
+        p = results[f"{algo}/pendulum/n_envs={n}"]
         comparison.append({"algo": algo, "n_envs": n,
                            "batched_timesteps_per_s": b["timesteps_per_s_median"],
-                           "subproc_timesteps_per_s": s["timesteps_per_s_median"],
-                           "batched_over_subproc": b["timesteps_per_s_median"] / s["timesteps_per_s_median"]})
+                           "dummy_timesteps_per_s": d["timesteps_per_s_median"],
+                           "pendulum_dummy_timesteps_per_s": p["timesteps_per_s_median"],
+                           "batched_over_dummy": b["timesteps_per_s_median"] / d["timesteps_per_s_median"],
+                           "batched_over_pendulum": b["timesteps_per_s_median"] / p["timesteps_per_s_median"],
+                           "dummy_over_pendulum": d["timesteps_per_s_median"] / p["timesteps_per_s_median"]})
     hyper = {
         "env_kwargs": SB3_ENV_KWARGS, "net_arch": NET_ARCH, "seed": SEED, "torch_num_threads": torch.get_num_threads(),
         "SAC": {"timesteps": timesteps["SAC"], "learning_starts": SAC_LEARNING_STARTS,
@@ -485,7 +533,8 @@ def sb3_section(settings: dict) -> dict:
                 "gradient_steps 1 per vector step)"},
         "PPO": {"timesteps": timesteps["PPO"], "n_steps": PPO_N_STEPS,
                 "other": "SB3 defaults (batch_size 64, n_epochs 10)"},
-        "subproc_start_method": "SB3 default (forkserver if available, else spawn)",
+        "vec_envs": "batched: VecMonitor(BatchedVecEnv); dummy: make_vec_env (DummyVecEnv of Monitor(gym.make)); "
+                    "pendulum: make_vec_env('Pendulum-v1'), same algorithm settings",
         "stable_baselines3": stable_baselines3.__version__,
     }
     return {"settings": hyper, "results": results, "comparison": comparison}
@@ -497,39 +546,29 @@ def sb3_section(settings: dict) -> dict:
 
 def verdicts(env: dict) -> tuple[list[str], dict, list[str]]:
     lines, met, notes = [], {}, []
+    names = {"sync_ours": f"SyncVectorEnv over {ENV_ID}", "sync_pendulum": f"SyncVectorEnv over {PENDULUM}"}
     for row in env["table"]:
         if row["num_envs"] != TARGET_N:
             continue
         case = row["case"]
-        r1, r2 = row["batched_over_sync_ours"], row["batched_over_sync_pendulum"]
-        ok1, ok2 = r1 >= TARGET_VS_SYNC, r2 >= TARGET_VS_PENDULUM
-        met[f"{case}/vs_sync_ours"] = ok1
-        met[f"{case}/vs_sync_pendulum"] = ok2
-        lines.append(
-            f"{case}, N={TARGET_N}: batched {row['batched_env_steps_per_s']:,.0f} env-steps/s vs SyncVectorEnv "
-            f"over {ENV_ID} {row['sync_ours_env_steps_per_s']:,.0f}: {r1:.2f}x (target >= {TARGET_VS_SYNC:g}x) "
-            f"{'MET' if ok1 else 'NOT MET'}"
-        )
-        lines.append(
-            f"{case}, N={TARGET_N}: batched {row['batched_env_steps_per_s']:,.0f} env-steps/s vs SyncVectorEnv "
-            f"over {PENDULUM} {row['sync_pendulum_env_steps_per_s']:,.0f}: {r2:.2f}x "
-            f"(target >= {TARGET_VS_PENDULUM:g}x) {'MET' if ok2 else 'NOT MET'}"
-        )
-        if not (ok1 and ok2):
-            kern = row["batched_kernel_us_per_env_step"]
-            sync_us = 1e6 / row["sync_ours_env_steps_per_s"]
-            best_vs_sync = sync_us / kern
-            notes.append(
-                f"{case}: each env step simulates 1 ms of stiff hydraulics. In the batched env at N={TARGET_N} the "
-                f"compiled kernel alone (action scaling, baseline controller, plant integration, observation) takes "
-                f"{kern:.1f} us per env-step ({row['batched_kernel_fraction']:.0%} of "
-                f"its step time; the Python side {row['batched_other_us_per_env_step']:.1f} us); "
-                f"SyncVectorEnv over the single env costs {sync_us:.1f} us per env-step. Batching removes only "
-                f"Python overhead, so even with zero overhead the batched env would reach at most "
-                f"{best_vs_sync:.1f}x SyncVectorEnv over our env and "
-                f"{row['kernel_only_over_sync_pendulum']:.2f}x SyncVectorEnv over Pendulum-v1 (whose step is "
-                f"{1e6 / row['sync_pendulum_env_steps_per_s']:.1f} us of pure Python/numpy)."
+        for (tcase, other), target in TARGETS.items():
+            if tcase != case:
+                continue
+            ratio = row[f"batched_over_{other}"]
+            ok = ratio >= target
+            met[f"{case}/vs_{other}"] = ok
+            lines.append(
+                f"{case}, N={TARGET_N}: batched {row['batched_env_steps_per_s']:,.0f} env-steps/s vs {names[other]} "
+                f"{row[f'{other}_env_steps_per_s']:,.0f}: {ratio:.2f}x (target >= {target:g}x) {'MET' if ok else 'NOT MET'}"
             )
+        notes.append(
+            f"{case}, N={TARGET_N}: the batched env spends {row['batched_kernel_us_per_env_step']:.1f} us per env-step "
+            f"in the compiled kernel ({'parallel' if row['batched_parallel_kernel'] else 'serial'}) and "
+            f"{row['batched_other_us_per_env_step']:.1f} us in Python; SyncVectorEnv over our env "
+            f"{1e6 / row['sync_ours_env_steps_per_s']:.1f} us. Ceilings vs SyncVectorEnv over our env: "
+            f"{row['ceiling_vs_sync_ours_free_python']:.1f}x with zero Python overhead in the batched env, "
+            f"{row['ceiling_vs_sync_ours_free_physics']:.1f}x with free physics in both (Python sides only)."
+        )
     return lines, met, notes
 
 
@@ -592,11 +631,12 @@ def print_report(res: dict) -> None:
                   f"{mid['learn_wall_s']:>9.2f}{mid['rollout_fraction']:>9.0%}")
         print("   rollout: share of learn() spent collecting rollouts (env steps + policy inference), median run")
         for c in sb["comparison"]:
-            print(f"   {c['algo']} n_envs={c['n_envs']}: batched / SubprocVecEnv = {c['batched_over_subproc']:.2f}x")
+            print(f"   {c['algo']} n_envs={c['n_envs']}: batched / DummyVecEnv = {c['batched_over_dummy']:.2f}x, "
+                  f"batched / Pendulum-v1 = {c['batched_over_pendulum']:.2f}x, DummyVecEnv / Pendulum-v1 = "
+                  f"{c['dummy_over_pendulum']:.2f}x")
 
     if "verdicts" in res:
-        print(f"\n4. target: at N = {TARGET_N}, batched >= {TARGET_VS_SYNC:g}x SyncVectorEnv over our env and "
-              f">= {TARGET_VS_PENDULUM:g}x SyncVectorEnv over Pendulum-v1")
+        print(f"\n4. targets at N = {TARGET_N}: " + ", ".join(f"{c} >= {t:g}x {o}" for (c, o), t in TARGETS.items()))
         for line in res["verdicts"]:
             print(f"   {line}")
         for note in res["verdict_notes"]:
@@ -609,14 +649,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="small n, to check the script")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output (default %(default)s)")
-    ap.add_argument("--sections", nargs="+", choices=("env", "sb3"), default=["env", "sb3"])
+    ap.add_argument("--sections", nargs="+", choices=("threshold", "env", "sb3"), default=["threshold", "env", "sb3"])
     args = ap.parse_args(argv)
     settings = dict(SETTINGS["quick" if args.quick else "full"])
     started = time.perf_counter()
 
     res: dict = {"settings": {"quick": args.quick, **settings, "ns": list(NS), "cases": CASES,
-                              "target": {"num_envs": TARGET_N, "vs_sync_ours": TARGET_VS_SYNC,
-                                         "vs_sync_pendulum": TARGET_VS_PENDULUM},
+                              "target": {"num_envs": TARGET_N,
+                                         **{f"{c}/vs_{o}": t for (c, o), t in TARGETS.items()}},
                               "timed": "env: step() only, reset(seed) untimed, pre-drawn actions, GC off; "
                                        "SB3: model.learn only"},
                  "warnings": []}
@@ -626,6 +666,10 @@ def main(argv=None) -> int:
         res["warnings"].append(f"load average {load} at start: other jobs may distort the timings")
         print(f"WARNING: load average {load} at start", file=sys.stderr)
 
+    if "threshold" in args.sections:
+        res["threshold_load_average_before"] = load_average()
+        print("parallel threshold: serial vs parallel kernel ...", flush=True)
+        res["threshold"] = threshold_section(settings)
     if "env" in args.sections:
         res["env_load_average_before"] = load_average()
         res["env"] = env_section(settings)

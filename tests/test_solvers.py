@@ -5,6 +5,11 @@ valve types, the fast path's IAE is within 0.5 % of the reference path's and
 the arm angle within 0.01 deg at every control instant; halving the fast
 path's substep changes IAE by < 0.2 %; halving the orifice transition pressure
 changes IAE by < 1 %.
+
+Under random exploration (issue 12): direct-mode uniform random actions
+replayed open loop through both paths, the fast path's arm angle stays within
+1 deg of the reference's (the issue's limit on an episode's largest error;
+benchmarks/agreement.py measures whole episodes, the median and the yardstick).
 """
 
 from __future__ import annotations
@@ -103,3 +108,47 @@ def test_reference_path_conserves_fluid_tightly(pair):
     assert error < 1e-6 * throughput
     error, pumped = accumulator_balance_error(plant, reference)
     assert error < 1e-6 * pumped
+
+
+RANDOM_STEPS = 120
+
+
+def _random_commands(valve, seed, steps):
+    import gymnasium as gym
+
+    import orv_gym  # noqa: F401
+
+    env = gym.make({"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}[valve], action_mode="direct")
+    env.reset(seed=seed)
+    base = env.unwrapped
+    y0, packed = base._y.copy(), base._p_plant.copy()
+    rng = np.random.default_rng(1000 + seed)
+    commands, angles = [], []
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        commands.append(info["valve_command_v"].copy())
+        angles.append(info["angle_rad"])
+        if terminated or truncated:
+            break
+    return packed, y0, commands, np.asarray(angles)
+
+
+@pytest.mark.parametrize("valve", ["orv", "mvs"])
+def test_random_actions_angle_within_a_degree_of_the_reference(valve):
+    from orv_gym.integrate.fast import FastIntegrator
+    from orv_gym.integrate.reference import ReferenceIntegrator
+    from orv_gym.model import layout as L
+
+    packed, y0, commands, env_angles = _random_commands(valve, 0, RANDOM_STEPS)
+    sp = SolverParams()
+    runs = {}
+    for name, integ in (("fast", FastIntegrator(packed, sp.substeps, sp.tolerance)),
+                        ("reference", ReferenceIntegrator(packed))):
+        y, quad, angles = y0.copy(), np.zeros(L.N_QUAD), []
+        for u in commands:
+            assert integ.advance(y, quad, u, sp.control_dt_s) == 0
+            angles.append(y[0])
+        runs[name] = np.asarray(angles)
+    assert np.array_equal(runs["fast"], env_angles)  # the env runs this very integrator
+    err_deg = np.degrees(np.abs(runs["fast"] - runs["reference"])).max()
+    assert err_deg < 1.0, f"max angle error {err_deg:.3f} deg under random actions"

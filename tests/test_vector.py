@@ -135,3 +135,41 @@ def test_sb3_adapter_matches_the_vector_env_and_trains():
                 policy_kwargs={"net_arch": [8, 8]}, seed=0)
     model.learn(60)
     assert model.num_timesteps >= 60
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", ["direct", "residual"])
+def test_parallel_kernel_equals_serial_bit_for_bit(env_id, mode):
+    n, steps = 5, 120
+    kwargs = {"action_mode": mode, "agent_dt": 0.002, **KW}
+    serial = gym.make_vec(env_id, num_envs=n, parallel=False, **kwargs)
+    parallel = gym.make_vec(env_id, num_envs=n, parallel=True, **kwargs)
+    assert not serial.parallel and parallel.parallel
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1, 1, (steps,) + serial.action_space.shape).astype(np.float32)
+    a, _ = serial.reset(seed=5)
+    b, _ = parallel.reset(seed=5)
+    assert np.array_equal(a, b)
+    for k in range(steps):
+        ra = serial.step(actions[k])
+        rb = parallel.step(actions[k])
+        for x, y in zip(ra[:4], rb[:4]):
+            assert np.array_equal(x, y), k
+        assert np.array_equal(ra[4]["angle_rad"], rb[4]["angle_rad"])
+    assert np.array_equal(serial._F, parallel._F)
+
+
+def test_parallel_is_chosen_by_batch_size():
+    from orv_gym.envs.vector import PARALLEL_MIN_ENVS
+
+    small = gym.make_vec("orv_gym/ORVArm-v0", num_envs=max(1, PARALLEL_MIN_ENVS - 1))
+    large = gym.make_vec("orv_gym/ORVArm-v0", num_envs=PARALLEL_MIN_ENVS)
+    assert not small.parallel and large.parallel
+
+
+def test_sub_env_buffers_are_rows_of_the_stack():
+    venv = gym.make_vec("orv_gym/MVSArm-v0", num_envs=3)
+    venv.reset(seed=0)
+    for i, env in enumerate(venv.envs):
+        assert np.shares_memory(env.buffers.block, venv._F[i])
+        assert np.shares_memory(env._y, venv._F[i]) and np.shares_memory(env._p_plant, venv._F[i])

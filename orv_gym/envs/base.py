@@ -11,17 +11,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..controller import C_KTH, BaselineController, pack_controller
-from ..integrate.fast import error_scale, workspace_size
+from ..controller import C_KTH, BaselineController
+from ..integrate.fast import error_scale
 from ..model import layout as L
 from ..model.initial import initial_state
 from ..params import PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
 from ..simulation import PAPER_MASSES_KG, PAPER_RISES_DEG, ArmTask
 from . import kernel as K
+from .buffers import STATUS_TEXT, StepBuffers, check_actions, step_info
 from .faults import BURST_PORTS, parse_faults
 
 ACTION_MODES = ("direct", "residual", "threshold")
-STATUS_TEXT = {0: "ok", 1: "muscle_strain_out_of_range", 2: "non_finite_state"}
 # randomization factors: name -> dotted parameter they multiply
 RANDOMIZABLE = {
     "tip_mass": "arm.tip_mass_kg",
@@ -202,27 +202,19 @@ class MuscleArmEnv(gym.Env):
         self.max_episode_seconds = self.period_range[1] + self.hold_s
         self._max_agent_steps = int(math.ceil(round(self.max_episode_seconds / self.agent_dt, 6)))
 
-        # --- run-time buffers (allocated once; reset fills them) --------------------
-        N = L.state_size(self.n_units, self.n_spools)
-        self._y = np.zeros(N)
-        self._quad = np.zeros(L.N_QUAD)
-        self._ws = np.zeros(workspace_size(self.n_units, self.n_spools))
-        self._jac = np.zeros((N, N))
-        self._wrr = np.zeros((self.n_units + 5, self.n_units + 5))
-        self._piv = np.zeros(self.n_units + 5, dtype=np.int64)
-        self._wss = np.zeros((self.n_spools, 9))
-        self._h_first = np.array([np.inf])
-        self._u = np.zeros(self.n_spools)
-        self._action_v = np.zeros(self.n_spools)
-        self._p_meas = np.zeros(self.n_units)
-        self._p_true = np.zeros(self.n_units)
-        self._sig = np.zeros(K.N_SIG + self.n_units + 2 * self.n_spools)
-        self._err = np.zeros(3)
-        self._task = np.zeros(K.N_TASK)
+        # --- run-time buffers (allocated once, one float64 block; reset fills them) ----
         self._obs_size = self.observation_space.shape[0]
         self._last_obs = np.zeros(self._obs_size, dtype=np.float32)
         self._supply_scale = self.nominal.power.precharge_pressure_pa
-        self._noise = np.zeros((self.control_steps_per_action + 1) * (self.n_units + 2))
+        self._h_max = self.control_dt / self.solver.substeps
+        self._buffers = StepBuffers(
+            self.n_units, self.n_spools, self.control_steps_per_action + 1, mode=self._mode,
+            residual_scale=self.residual_scale_v, kth_min=THRESHOLD_KTH_MIN, dt=self.control_dt, h_max=self._h_max,
+            noise_on=self._noise_on, supply_scale=self._supply_scale, preview=self.preview_s,
+            obs_lo=self._obs_lo, obs_hi=self._obs_hi,
+        )
+        self._C = self._buffers.shared
+        self.bind_block(self._buffers.block)
         self._noise_std = np.array([self.obs_noise["angle_rad"], self.obs_noise["pressure_pa"]]
                                    + [self.obs_noise["pressure_pa"]] * self.n_units)
         self._k = 0
@@ -288,19 +280,18 @@ class MuscleArmEnv(gym.Env):
         fault_draws = self._draw_faults(rng, model, overrides)
         plant = model.with_overrides(**overrides).validate() if overrides else model
         self.plant, self.model, self.randomization = plant, model, factors
-        self._p_plant = L.pack_params(plant)
-        self._p_model = L.pack_params(model) if overrides else self._p_plant.copy()
+        self._p_plant[:] = L.pack_params(plant)
+        self._p_model[:] = L.pack_params(model) if overrides else self._p_plant
         self._arm_faults(plant, fault_draws)
-        self._scale = error_scale(self._p_plant, self.solver.tolerance)
-        self._h_max = self.control_dt / self.solver.substeps
+        self._scale[:] = error_scale(self._p_plant, self.solver.tolerance)
         self._h_first[0] = np.inf
         self._controller = BaselineController(
             model, ControllerParams(kth=self.kth), self.control_dt, task.initial_angle_rad, task.rise_rad, period
         )
         if self._skip:
             self._controller.skip_unit(self.faults.muscle_unit, fault_draws["muscle_onset_s"])
-        self._cp = self._controller._cp
-        self._cs = self._controller._cs
+        self._cp[:] = self._controller._cp  # the controller's packed parameters and state: the kernel's from here
+        self._cs[:] = self._controller._cs
         known_failed = self.faults.muscle_unit if (self._skip and fault_draws.get("muscle_onset_s") == 0.0) else None
         try:
             y0, _ = initial_state(plant, task.initial_angle_rad, skipped_unit=known_failed)
@@ -392,37 +383,48 @@ class MuscleArmEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        raw = np.asarray(action)
-        if raw.dtype.kind not in "biuf":
-            raise ValueError(f"action must be a real number array, got dtype {raw.dtype}: {action!r}")
-        a = raw.astype(np.float64, copy=False)
-        if a.shape != self.action_space.shape:
-            if a.size == self.action_space.shape[0] and a.ndim <= 1:
-                a = a.reshape(self.action_space.shape)
-            else:
-                raise ValueError(
-                    f"action must have shape {self.action_space.shape}, got shape {a.shape}: {action!r}"
-                )
-        # a finite sum means every entry is finite (NaN and inf propagate); only
-        # a non-finite sum needs the element-wise check (it may be an overflow)
-        if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite (no NaN or inf), got {action!r}")
+        a = check_actions(action, self.action_space.shape)
+        m = self.prepare_step()
+        obs = np.empty(self._obs_size, dtype=np.float32)
+        status = K.env_step(self._F, self._C, a, obs, m, self._k)
+        return self.finish_step(status, obs)
+
+    # ------------------------------------------------------------------ step interface (shared with envs/vector.py)
+    @property
+    def buffers(self) -> StepBuffers:
+        """This env's run-time block and its layout (``buffers.block``, ``buffers.offsets``, ``buffers.shared``)."""
+        return self._buffers
+
+    def bind_block(self, block: np.ndarray) -> None:
+        """Point every run-time array of this env at ``block`` (a row of the batched env's stack), keeping its contents."""
+        if block is not self._buffers.block:
+            block[:] = self._buffers.block
+        for name, view in self._buffers.views(block).items():
+            setattr(self, "_" + name, view)
+        self._buffers.block = self._F = block
+
+    def end_episode(self) -> None:
+        """Mark the episode as over (the batched env's ``max_episode_steps``): the next step needs a reset."""
+        self._needs_reset = True
+
+    def prepare_step(self) -> int:
+        """Check that a step is allowed, draw its sensor noise; the number of control periods it will run."""
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
         m = min(self.control_steps_per_action, self._total_steps - self._k)
         if self._noise_on:
             self._draw_noise(m + 1)
-        obs = np.empty(self._obs_size, dtype=np.float32)
-        status = K.env_step(
-            self._y, self._quad, a, self._mode, self.residual_scale_v, THRESHOLD_KTH_MIN, m, self._k,
-            self.control_dt, self._task, self._p_plant, self._p_model, self._cp, self._cs, self._scale,
-            self._h_first, self._h_max, self._ws, self._jac, self._wrr, self._piv, self._wss,
-            self._noise, self._noise_on, self._p_meas, self._p_true, self._u, self._action_v, self._sig,
-            self._err, self.preview_s, obs, self._obs_lo, self._obs_hi, self._supply_scale,
-        )
-        return self._finish_step(status, obs)
+        return m
 
-    def _finish_step(self, status: int, obs: np.ndarray, want_info: bool = True):
-        """Bookkeeping after the compiled step (shared with the batched env, which builds its info itself)."""
-        self._k += int(self._sig[K.SIG_CONTROL_STEPS])
+    @property
+    def control_instant(self) -> int:
+        """The control instant the next step starts from."""
+        return self._k
+
+    def finish_step(self, status: int, obs: np.ndarray, want_info: bool = True):
+        """Bookkeeping after the compiled step (the batched env builds its infos batched: ``want_info=False``)."""
+        sig = self._sig
+        self._k += int(sig[K.SIG_CONTROL_STEPS])
         self._steps += 1
         terminated = status != 0
         truncated = (not terminated) and self._k >= self._total_steps
@@ -431,7 +433,7 @@ class MuscleArmEnv(gym.Env):
         else:
             self._last_obs[:] = obs
         w = self.reward_weights
-        reward = -(w.tracking_per_rad_s * self._sig[K.SIG_STEP_IAE] + w.energy_per_j * self._sig[K.SIG_E_SUPPLY])
+        reward = -(w.tracking_per_rad_s * float(sig[K.SIG_STEP_IAE]) + w.energy_per_j * float(sig[K.SIG_E_SUPPLY]))
         if terminated:
             reward -= w.failure
         if not math.isfinite(reward):
@@ -445,7 +447,7 @@ class MuscleArmEnv(gym.Env):
             self._needs_reset = True
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), bool(truncated), info
+        return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ pieces
     def _draw_noise(self, rows: int) -> None:
@@ -459,12 +461,8 @@ class MuscleArmEnv(gym.Env):
 
     def _observation(self) -> np.ndarray:
         obs = np.empty(self._obs_size, dtype=np.float32)
-        K.build_observation(
-            self._y, self._k * self.control_dt, self._task, self._err, self.preview_s, self._p_plant,
-            self._p_model, self._cp, self._noise, self._noise_on, self._p_meas, obs, self._obs_lo, self._obs_hi,
-            self._supply_scale,
-        )
-        self._last_obs = obs.copy()
+        K.observe(self._F, self._C, self._k * self.control_dt, obs)
+        self._last_obs[:] = obs
         return obs
 
     def _fill_initial_signals(self) -> None:
@@ -484,27 +482,7 @@ class MuscleArmEnv(gym.Env):
         s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[2 + n:2 + n + ns]
 
     def _info(self) -> dict[str, Any]:
-        s = self._sig
-        n, ns = self.n_units, self.n_spools
-        return {
-            "time_s": self._k * self.control_dt,
-            "angle_rad": float(s[K.SIG_ANGLE]),
-            "rate_rad_s": float(s[K.SIG_RATE]),
-            "reference_rad": float(s[K.SIG_REFERENCE]),
-            "error_rad": float(s[K.SIG_REFERENCE] - s[K.SIG_ANGLE]),
-            "supply_pressure_pa": float(s[K.SIG_SUPPLY]),
-            "muscle_pressures_pa": s[K.N_SIG:K.N_SIG + n].copy(),
-            "spool_m": s[K.N_SIG + n:K.N_SIG + n + ns].copy(),
-            "valve_command_v": s[K.N_SIG + n + ns:K.N_SIG + n + 2 * ns].copy(),
-            "recruitment_state": int(s[K.SIG_RECRUITMENT]),
-            "priming": bool(s[K.SIG_PRIMING]),
-            "kth": float(s[K.SIG_KTH]),
-            "step_iae_rad_s": float(s[K.SIG_STEP_IAE]),
-            "work_j": float(s[K.SIG_WORK]),
-            "energy_in_j": float(s[K.SIG_E_IN]),
-            "energy_supply_j": float(s[K.SIG_E_SUPPLY]),
-            "control_steps": int(s[K.SIG_CONTROL_STEPS]),
-        }
+        return step_info(self._sig, self._k * self.control_dt, self.n_units, self.n_spools)
 
     # ------------------------------------------------------------------ render
     def render(self):
@@ -529,4 +507,12 @@ class MuscleArmEnv(gym.Env):
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        # the run-time arrays are views into one block: pickle the block, rebuild the views on load
+        for name in K.FIELDS:
+            state.pop("_" + name, None)
+        state.pop("_F", None)
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.bind_block(self._buffers.block)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, prange
 
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
 from ..integrate.fast import advance
@@ -49,6 +49,27 @@ T_PERIOD = 2
 T_DURATION = 3
 T_MASS = 4
 N_TASK = 5
+
+# per-env float64 block (envs/buffers.StepBuffers): its fields, in order
+FIELDS = (
+    "y", "quad", "h_first", "u", "action_v", "p_meas", "p_true", "sig", "err", "task", "noise",
+    "ws", "jac", "wrr", "piv", "wss", "p_plant", "p_model", "cp", "cs", "scale",
+)
+(F_Y, F_QUAD, F_H_FIRST, F_U, F_ACTION_V, F_P_MEAS, F_P_TRUE, F_SIG, F_ERR, F_TASK, F_NOISE,
+ F_WS, F_JAC, F_WRR, F_PIV, F_WSS, F_P_PLANT, F_P_MODEL, F_CP, F_CS, F_SCALE) = range(len(FIELDS))
+
+# shared settings vector ("C"): scalars, then the field offsets (len(FIELDS) + 1),
+# the preview times, the observation's lower and upper bounds
+C_MODE = 0
+C_RESIDUAL_SCALE = 1
+C_KTH_MIN = 2
+C_DT = 3
+C_H_MAX = 4
+C_NOISE_ON = 5
+C_SUPPLY_SCALE = 6
+C_N_PREVIEW = 7
+C_N_OBS = 8
+C_FIELDS = 9
 
 # observation scales
 ANGLE_SCALE = math.pi / 4.0  # rad
@@ -124,30 +145,84 @@ def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
 
 
 @njit(cache=True)
-def env_step(
-    y, quad, action, mode, residual_scale, kth_min, m, k0, dt, task,
-    p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
-    noise, noise_on, pressures_meas, pressures_true, u, action_v, sig, err_state,
-    preview, obs, obs_lo, obs_hi, supply_scale,
-):
-    """One ``env.step``: scale the action, run :func:`run_agent_step`, build the observation.
+def _field(F, C, k):
+    """Field k of the per-env block F (1-D view)."""
+    return F[int(C[C_FIELDS + k]):int(C[C_FIELDS + k + 1])]
 
-    ``obs`` (float32) is left untouched when the state is no longer finite.
-    Returns the status.
+
+@njit(cache=True)
+def env_step(F, C, action, obs, m, k0):
+    """One ``env.step`` on the env's block ``F`` with the shared settings ``C`` (envs/buffers.py).
+
+    Scales the action, runs :func:`run_agent_step` for ``m`` control periods
+    from control instant ``k0`` and builds the observation into ``obs``
+    (float32; left untouched when the state is no longer finite). Returns the status.
     """
-    kth = scale_action(action, mode, cp, residual_scale, kth_min, action_v)
+    y = _field(F, C, F_Y)
+    N = y.shape[0]
+    p_plant = _field(F, C, F_P_PLANT)
+    n = int(p_plant[L.P_N_UNITS])
+    ns = 1 if int(p_plant[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
+    mode = int(C[C_MODE])
+    noise_on = C[C_NOISE_ON] != 0.0
+    cp = _field(F, C, F_CP)
+    action_v = _field(F, C, F_ACTION_V)
+    noise = _field(F, C, F_NOISE)
+    p_meas = _field(F, C, F_P_MEAS)
+    err = _field(F, C, F_ERR)
+    task = _field(F, C, F_TASK)
+    p_model = _field(F, C, F_P_MODEL)
+    dt = C[C_DT]
+    kth = scale_action(action, mode, cp, C[C_RESIDUAL_SCALE], C[C_KTH_MIN], action_v)
     status = run_agent_step(
-        y, quad, action_v, mode, kth, m, k0, dt, task, p_plant, p_model, cp, cs, scale, h_first, h_max,
-        ws, jac, wrr, piv, wss, noise, noise_on, pressures_meas, pressures_true, u, sig, err_state,
+        y, _field(F, C, F_QUAD), action_v, mode, kth, m, k0, dt, task, p_plant, p_model, cp,
+        _field(F, C, F_CS), _field(F, C, F_SCALE), _field(F, C, F_H_FIRST), C[C_H_MAX], _field(F, C, F_WS),
+        _field(F, C, F_JAC).reshape((N, N)), _field(F, C, F_WRR).reshape((n + 5, n + 5)), _field(F, C, F_PIV),
+        _field(F, C, F_WSS).reshape((ns, 9)), noise, noise_on, p_meas, _field(F, C, F_P_TRUE),
+        _field(F, C, F_U), _field(F, C, F_SIG), err,
     )
     if status < 2:
+        sig = _field(F, C, F_SIG)
         k_end = k0 + int(sig[SIG_CONTROL_STEPS])
-        stride = pressures_meas.shape[0] + 2
+        stride = n + 2
+        o = C_FIELDS + len(FIELDS) + 1
+        P = int(C[C_N_PREVIEW])
+        M = int(C[C_N_OBS])
         build_observation(
-            y, k_end * dt, task, err_state, preview, p_plant, p_model, cp, noise[m * stride:], noise_on,
-            pressures_meas, obs, obs_lo, obs_hi, supply_scale,
+            y, k_end * dt, task, err, C[o:o + P], p_plant, p_model, cp, noise[m * stride:], noise_on,
+            p_meas, obs, C[o + P:o + P + M], C[o + P + M:o + P + 2 * M], C[C_SUPPLY_SCALE],
         )
     return status
+
+
+@njit(cache=True)
+def observe(F, C, t, obs):
+    """The observation at control time t from the block's current state (reset uses it)."""
+    o = C_FIELDS + len(FIELDS) + 1
+    P = int(C[C_N_PREVIEW])
+    M = int(C[C_N_OBS])
+    build_observation(
+        _field(F, C, F_Y), t, _field(F, C, F_TASK), _field(F, C, F_ERR), C[o:o + P], _field(F, C, F_P_PLANT),
+        _field(F, C, F_P_MODEL), _field(F, C, F_CP), _field(F, C, F_NOISE), C[C_NOISE_ON] != 0.0,
+        _field(F, C, F_P_MEAS), obs, C[o + P:o + P + M], C[o + P + M:o + P + 2 * M], C[C_SUPPLY_SCALE],
+    )
+
+
+@njit(cache=True)
+def step_batch(active, F, C, actions, obs, m, k0, status):
+    """:func:`env_step` for every active sub-env (row i of F, actions, obs, m, k0, status), one after another."""
+    for i in range(F.shape[0]):
+        if active[i]:
+            status[i] = env_step(F[i], C, actions[i], obs[i], m[i], k0[i])
+
+
+@njit(cache=True, parallel=True)
+def step_batch_parallel(active, F, C, actions, obs, m, k0, status):
+    """:func:`step_batch` with the sub-envs spread over numba's threads (same results bit for bit:
+    each row is computed by the same serial code, independently of the others)."""
+    for i in prange(F.shape[0]):
+        if active[i]:
+            status[i] = env_step(F[i], C, actions[i], obs[i], m[i], k0[i])
 
 
 @njit(cache=True)

@@ -24,39 +24,32 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from . import kernel as K
-from .base import STATUS_TEXT, THRESHOLD_KTH_MIN, MuscleArmEnv
+from .base import MuscleArmEnv
+from .buffers import STATUS_TEXT, check_actions, step_info
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
-# per-sub-env arrays that live in stacked storage: (attribute, allocated per episode in reset)
-_STACKED = (
-    ("_y", False), ("_quad", False), ("_h_first", False), ("_u", False), ("_action_v", False),
-    ("_p_meas", False), ("_p_true", False), ("_sig", False), ("_err", False), ("_task", False),
-    ("_noise", False), ("_ws", False), ("_jac", False), ("_wrr", False), ("_piv", False), ("_wss", False),
-    ("_p_plant", True), ("_p_model", True), ("_cp", True), ("_cs", True), ("_scale", True),
-)
+# batches of at least this many sub-envs are stepped by the parallel kernel
+# (numba threads, K.step_batch_parallel); below it the serial K.step_batch.
+# Chosen by measurement (benchmarks/bench_vector.py, "parallel threshold").
+PARALLEL_MIN_ENVS = 8
 
 
-@njit(cache=True)
-def step_batch(
-    active, y, quad, actions, mode, residual_scale, kth_min, m, k0, dt, task,
-    p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
-    noise, noise_on, p_meas, p_true, u, action_v, sig, err, preview, obs, obs_lo, obs_hi, supply_scale,
-    status,
-):
-    """:func:`orv_gym.envs.kernel.env_step` for every active sub-env (row i of each array)."""
-    for i in range(y.shape[0]):
-        if active[i]:
-            status[i] = K.env_step(
-                y[i], quad[i], actions[i], mode, residual_scale, kth_min, m[i], k0[i], dt, task[i],
-                p_plant[i], p_model[i], cp[i], cs[i], scale[i], h_first[i], h_max, ws[i], jac[i], wrr[i],
-                piv[i], wss[i], noise[i], noise_on, p_meas[i], p_true[i], u[i], action_v[i], sig[i], err[i],
-                preview, obs[i], obs_lo, obs_hi, supply_scale,
-            )
+def step_batch(active, F, C, actions, obs, m, k0, status, parallel=False):
+    """Step the active rows of the stacked blocks F (serial or parallel kernel; identical results)."""
+    if parallel:
+        K.step_batch_parallel(active, F, C, actions, obs, m, k0, status)
+    else:
+        K.step_batch(active, F, C, actions, obs, m, k0, status)
 
 
 class MuscleArmVectorEnv(VectorEnv):
-    """N independent arms, one compiled step call; the single env's kwargs apply to every arm."""
+    """N independent arms, one compiled step call; the single env's kwargs apply to every arm.
+
+    ``parallel``: step the arms on numba's threads (True), one after another
+    (False), or by batch size (None: parallel from ``PARALLEL_MIN_ENVS`` arms).
+    Either way the results are the same bit for bit.
+    """
 
     env_class: type[MuscleArmEnv] = ORVArmEnv
 
@@ -66,6 +59,7 @@ class MuscleArmVectorEnv(VectorEnv):
         *,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
+        parallel: bool | None = None,
         **env_kwargs: Any,
     ) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
@@ -87,14 +81,14 @@ class MuscleArmVectorEnv(VectorEnv):
         self._k0 = np.zeros(self.num_envs, dtype=np.int64)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._stack: dict[str, np.ndarray] = {}
-        for name, per_episode in _STACKED:
-            if per_episode:
-                continue  # made by the first reset (their shapes are known then)
-            rows = [getattr(env, name) for env in self.envs]
-            self._stack[name] = np.stack(rows)
-            for i, env in enumerate(self.envs):
-                setattr(env, name, self._stack[name][i])
+        self._active = np.ones(self.num_envs, dtype=bool)
+        self.parallel = (self.num_envs >= PARALLEL_MIN_ENVS) if parallel is None else bool(parallel)
+        # every sub-env's run-time arrays live in one block: stack the blocks, rebind the sub-envs to the rows
+        self._F = np.stack([env.buffers.block for env in self.envs])
+        for i, env in enumerate(self.envs):
+            env.bind_block(self._F[i])
+        self._C = first.buffers.shared
+        self._sig = slice(*first.buffers.offsets["sig"])
         self._reset_done = False
 
     # ------------------------------------------------------------------ reset
@@ -123,42 +117,21 @@ class MuscleArmVectorEnv(VectorEnv):
         return self._obs.copy(), infos
 
     def _reset_one(self, i: int, seed=None, options=None):
-        env = self.envs[i]
-        obs, info = env.reset(seed=seed, options=options)
-        # reset built new per-episode arrays: copy them into the stacked rows and rebind
-        for name, per_episode in _STACKED:
-            if per_episode:
-                value = getattr(env, name)
-                if name not in self._stack:
-                    self._stack[name] = np.zeros((self.num_envs,) + value.shape, dtype=value.dtype)
-                store = self._stack[name]
-                if store[i].shape != value.shape:
-                    raise RuntimeError(f"sub-env {i}: {name} changed shape on reset")
-                store[i] = value
-                setattr(env, name, store[i])
+        obs, info = self.envs[i].reset(seed=seed, options=options)  # fills its rows of the stacked blocks
         self._elapsed[i] = 0
         return obs, info
 
     # ------------------------------------------------------------------ step
     def step(self, actions):
-        if not self._reset_done or len(self._stack) < len(_STACKED):
+        if not self._reset_done:
             raise RuntimeError("call reset() (of every sub-env) before step()")
-        raw = np.asarray(actions)
-        if raw.dtype.kind not in "biuf":
-            raise ValueError(f"actions must be a real number array, got dtype {raw.dtype}: {actions!r}")
-        a = raw.astype(np.float64, copy=False)
-        expected = self.action_space.shape
-        if a.shape != expected:
-            raise ValueError(f"actions must have shape {expected}, got shape {a.shape}")
-        if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
-            bad = sorted(set(np.nonzero(~np.isfinite(a))[0].tolist()))
-            raise ValueError(f"actions must be finite (no NaN or inf); non-finite in sub-env(s) {bad}")
-        a = np.ascontiguousarray(a)
-        rewards = np.zeros(self.num_envs)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        truncated = np.zeros(self.num_envs, dtype=bool)
-        active = np.ones(self.num_envs, dtype=bool)
-        env0 = self.envs[0]
+        a = check_actions(actions, self.action_space.shape, batched=True)
+        n_envs = self.num_envs
+        rewards = np.zeros(n_envs)
+        terminated = np.zeros(n_envs, dtype=bool)
+        truncated = np.zeros(n_envs, dtype=bool)
+        active = self._active
+        active[:] = True
         reset_infos: list[tuple[int, dict]] = []
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             for i in np.nonzero(self._autoreset)[0]:
@@ -169,38 +142,29 @@ class MuscleArmVectorEnv(VectorEnv):
         elif self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._autoreset):
             raise RuntimeError(f"sub-env(s) {np.nonzero(self._autoreset)[0].tolist()} need a reset (autoreset disabled)")
         for i, env in enumerate(self.envs):
-            if not active[i]:
-                continue
-            if env._needs_reset:
-                raise RuntimeError(f"sub-env {i} must be reset before stepping")
-            self._m[i] = min(env.control_steps_per_action, env._total_steps - env._k)
-            self._k0[i] = env._k
-            if env._noise_on:
-                env._draw_noise(int(self._m[i]) + 1)
-        st = self._stack
-        step_batch(
-            active, st["_y"], st["_quad"], a, env0._mode, env0.residual_scale_v, THRESHOLD_KTH_MIN,
-            self._m, self._k0, env0.control_dt, st["_task"], st["_p_plant"], st["_p_model"], st["_cp"],
-            st["_cs"], st["_scale"], st["_h_first"], env0._h_max, st["_ws"], st["_jac"], st["_wrr"],
-            st["_piv"], st["_wss"], st["_noise"], env0._noise_on, st["_p_meas"], st["_p_true"], st["_u"],
-            st["_action_v"], st["_sig"], st["_err"], env0.preview_s, self._obs, env0._obs_lo, env0._obs_hi,
-            env0._supply_scale, self._status,
-        )
+            if active[i]:
+                try:
+                    self._m[i] = env.prepare_step()
+                except RuntimeError:
+                    raise RuntimeError(f"sub-env {i} must be reset before stepping") from None
+                self._k0[i] = env.control_instant
+        step_batch(active, self._F, self._C, a, self._obs, self._m, self._k0, self._status, self.parallel)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         finals: list[tuple[int, np.ndarray, dict]] = []
+        status = self._status.tolist()
         for i, env in enumerate(self.envs):
             if not active[i]:
                 continue
             self._elapsed[i] += 1
             limit_hit = self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps
             # the final info of a same-step reset is needed as a dict; every other info is built batched below
-            obs_i, rewards[i], terminated[i], truncated[i], info = env._finish_step(
-                int(self._status[i]), self._obs[i], want_info=same_step
+            obs_i, rewards[i], terminated[i], truncated[i], info = env.finish_step(
+                status[i], self._obs[i], want_info=same_step
             )
             self._obs[i] = obs_i
             if limit_hit:
                 truncated[i] = truncated[i] or not terminated[i]
-                env._needs_reset = True
+                env.end_episode()
             if same_step and (terminated[i] or truncated[i]):
                 finals.append((i, obs_i.copy(), info))
         infos = self._batched_info(active)
@@ -216,34 +180,14 @@ class MuscleArmVectorEnv(VectorEnv):
 
     def _batched_info(self, active: np.ndarray) -> dict[str, Any]:
         """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks)."""
-        sig = self._stack["_sig"]
         env0 = self.envs[0]
-        n, ns = env0.n_units, env0.n_spools
-        base = K.N_SIG
-        values = {
-            "time_s": np.array([env._k * env.control_dt for env in self.envs]),
-            "angle_rad": sig[:, K.SIG_ANGLE].copy(),
-            "rate_rad_s": sig[:, K.SIG_RATE].copy(),
-            "reference_rad": sig[:, K.SIG_REFERENCE].copy(),
-            "error_rad": sig[:, K.SIG_REFERENCE] - sig[:, K.SIG_ANGLE],
-            "supply_pressure_pa": sig[:, K.SIG_SUPPLY].copy(),
-            "muscle_pressures_pa": sig[:, base:base + n].copy(),
-            "spool_m": sig[:, base + n:base + n + ns].copy(),
-            "valve_command_v": sig[:, base + n + ns:base + n + 2 * ns].copy(),
-            "recruitment_state": sig[:, K.SIG_RECRUITMENT].astype(np.int64),
-            "priming": sig[:, K.SIG_PRIMING].astype(bool),
-            "kth": sig[:, K.SIG_KTH].copy(),
-            "step_iae_rad_s": sig[:, K.SIG_STEP_IAE].copy(),
-            "work_j": sig[:, K.SIG_WORK].copy(),
-            "energy_in_j": sig[:, K.SIG_E_IN].copy(),
-            "energy_supply_j": sig[:, K.SIG_E_SUPPLY].copy(),
-            "control_steps": sig[:, K.SIG_CONTROL_STEPS].astype(np.int64),
-            "status": np.array([STATUS_TEXT[int(s)] for s in self._status], dtype=object),
-        }
+        times = [env.control_instant * env.control_dt for env in self.envs]
+        values = step_info(self._F[:, self._sig], times, env0.n_units, env0.n_spools)
+        values["status"] = np.array([STATUS_TEXT[s] for s in self._status.tolist()], dtype=object)
         infos: dict[str, Any] = {}
+        all_active = bool(active.all())
         for key, value in values.items():
-            if not active.all():
-                value = value.copy()
+            if not all_active:
                 value[~active] = 0 if value.dtype != object else None
             infos[key] = value
             infos[f"_{key}"] = active.copy()

@@ -31,6 +31,7 @@ from ..model import layout as L
 from ..model.arm import bundle_contraction
 from ..model.muscle import active_area, volume
 from ..model.system import N_LEDGER_ROWS, evaluate, ledger_jacobian_offset, work_size
+from ..model.valves import dahl_rate, hysteresis_sign, spool_acceleration
 from ..params import STRAIN_MARGIN
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
@@ -148,12 +149,16 @@ def _factor_w(jac, h, n, ns, wrr, piv, wss):
 
 
 @njit(cache=True)
-def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp):
-    """Solve W x_new = x in place: spool blocks first, then the rest (LU written out)."""
+def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp, spool_known=False):
+    """Solve W x_new = x in place: spool blocks first, then the rest (LU written out).
+
+    ``spool_known``: the spool entries of x are given (not solved for) and
+    only couple into the rest.
+    """
     g = GAMMA * h
     i_s = 2 + n
     nr = n + 5
-    for j in range(ns):
+    for j in range(0 if spool_known else ns):
         idx0 = i_s + j
         idx1 = idx0 + ns
         idx2 = idx1 + ns
@@ -171,7 +176,7 @@ def _solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp):
             acc += g * jac[ra, i_s + j] * x[i_s + j]
         tmp[a] = acc
     for k in range(nr):
-        pk = piv[k]
+        pk = int(piv[k])
         if pk != k:
             t = tmp[k]
             tmp[k] = tmp[pk]
@@ -257,7 +262,7 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     period to the next.
 
     Scratch: ``ws`` of length >= :func:`workspace_size`, ``jac`` N x N, ``wrr``
-    (n+5) x (n+5), ``piv`` int64 of length n+5, ``wss`` (n_spools, 9).
+    (n+5) x (n+5), ``piv`` (int64 or float64) of length n+5, ``wss`` (n_spools, 9).
     Returns (worst status seen: 0 ok, 1 muscle strain out of range, 2
     non-finite state; number of substeps taken).
     """
@@ -326,9 +331,258 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     return status, steps
 
 
+@njit(cache=True)
+def _spool_rhs(s, v, hh, u, p, f, jm):
+    """One dynamic spool: f = (s', v', h') and its 3 x 3 Jacobian ``jm`` (row-major), pinned on a stop."""
+    wv = p[L.P_WV]
+    dv = p[L.P_DV]
+    width = p[L.P_XMAX]
+    fhs = p[L.P_FHS]
+    dahl = int(p[L.P_HYST_MODEL]) == L.HYST_DAHL
+    travel = p[L.P_HYST_TRAVEL]
+    sg, dsg = hysteresis_sign(v, hh, dahl, p[L.P_HYST_VELOCITY])
+    a = spool_acceleration(s, v, sg, u, wv, dv, p[L.P_KV], width, fhs)
+    hd = dahl_rate(v, hh, travel) if dahl else 0.0
+    for k in range(9):
+        jm[k] = 0.0
+    if (s >= p[L.P_S_MAX] and v >= 0.0 and a >= 0.0) or (s <= p[L.P_S_MIN] and v <= 0.0 and a <= 0.0):
+        f[0] = 0.0
+        f[1] = 0.0
+        f[2] = 0.0
+        return
+    f[0] = v
+    f[1] = a
+    f[2] = hd
+    jm[1] = 1.0
+    jm[3] = -wv * wv
+    jm[4] = -2.0 * dv * wv - wv * wv * fhs * width * dsg
+    if dahl:
+        jm[5] = -wv * wv * fhs * width
+        sgn = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+        jm[7] = (1.0 - hh * sgn) / travel
+        jm[8] = -abs(v) / travel
+
+
+@njit(cache=True)
+def _inv3(jm, g, w):
+    """w = (I - g J)^-1 for the 3 x 3 row-major ``jm``."""
+    a00 = 1.0 - g * jm[0]
+    a01 = -g * jm[1]
+    a02 = -g * jm[2]
+    a10 = -g * jm[3]
+    a11 = 1.0 - g * jm[4]
+    a12 = -g * jm[5]
+    a20 = -g * jm[6]
+    a21 = -g * jm[7]
+    a22 = 1.0 - g * jm[8]
+    c00 = a11 * a22 - a12 * a21
+    c01 = a02 * a21 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    inv = 1.0 / (a00 * c00 + a10 * c01 + a20 * c02)
+    w[0] = c00 * inv
+    w[1] = c01 * inv
+    w[2] = c02 * inv
+    w[3] = (a12 * a20 - a10 * a22) * inv
+    w[4] = (a00 * a22 - a02 * a20) * inv
+    w[5] = (a02 * a10 - a00 * a12) * inv
+    w[6] = (a10 * a21 - a11 * a20) * inv
+    w[7] = (a01 * a20 - a00 * a21) * inv
+    w[8] = (a00 * a11 - a01 * a10) * inv
+
+
+@njit(cache=True)
+def _mul3(w, x0, x1, x2, out):
+    out[0] = w[0] * x0 + w[1] * x1 + w[2] * x2
+    out[1] = w[3] * x0 + w[4] * x1 + w[5] * x2
+    out[2] = w[6] * x0 + w[7] * x1 + w[8] * x2
+
+
+@njit(cache=True)
+def spool_advance(state, u, H, p, sc, h_sp, sw):
+    """Advance one dynamic spool (s, s', h) in ``state`` by H with the command u held, in place.
+
+    Its own adaptive ROS2 substeps (3 x 3, closed-form inverse), error
+    against the spool scales ``sc`` (3), end stops projected after each
+    substep. ``h_sp[0]`` carries the substep size between calls. ``sw``:
+    scratch of length >= 33. Returns the number of substeps.
+    """
+    f = sw[0:3]
+    jm = sw[3:12]
+    w = sw[12:21]
+    k1 = sw[21:24]
+    k2 = sw[24:27]
+    st = sw[27:30]
+    e = sw[30:33]
+    s_min = p[L.P_S_MIN]
+    s_max = p[L.P_S_MAX]
+    t = 0.0
+    h = min(h_sp[0], H)
+    h_min = H * 1e-9
+    steps = 0
+    while t < H * (1.0 - 1e-12):
+        h = min(h, H - t)
+        _spool_rhs(state[0], state[1], state[2], u, p, f, jm)
+        _inv3(jm, GAMMA * h, w)
+        _mul3(w, f[0], f[1], f[2], k1)
+        for r in range(3):
+            st[r] = state[r] + h * k1[r]
+        _spool_rhs(st[0], st[1], st[2], u, p, f, jm)  # jm is not needed again: w holds W^-1
+        _mul3(w, f[0] - 2.0 * k1[0], f[1] - 2.0 * k1[1], f[2] - 2.0 * k1[2], k2)
+        _mul3(w, 0.5 * h * (k1[0] + k2[0]), 0.5 * h * (k1[1] + k2[1]), 0.5 * h * (k1[2] + k2[2]), e)
+        err = 0.0
+        for r in range(3):
+            er = abs(e[r]) / sc[r]
+            if not (er <= err):
+                err = er
+        if err > 1.0 and h > h_min:
+            h = max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
+            continue
+        for r in range(3):
+            state[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
+        if state[0] > s_max:
+            state[0] = s_max
+            if state[1] > 0.0:
+                state[1] = 0.0
+        elif state[0] < s_min:
+            state[0] = s_min
+            if state[1] < 0.0:
+                state[1] = 0.0
+        if state[2] > 1.0:
+            state[2] = 1.0
+        elif state[2] < -1.0:
+            state[2] = -1.0
+        t += h
+        steps += 1
+        h_sp[0] = h
+        grow = 2.0 if err < 0.0625 else 0.9 / math.sqrt(err)
+        h = min(h * grow, H)
+    # the next call starts from the last size that was not cut short by the end of the interval
+    return steps
+
+
+@njit(cache=True)
+def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
+    """:func:`advance` with the spools integrated apart and fed to ROS2 as a known input.
+
+    The spools do not feel the hydraulics, so over each substep [t, t + h] of
+    the rest (arm, muscles, power unit) they are integrated on their own
+    (:func:`spool_advance`, small 3 x 3 substeps with their own error
+    control) and enter the rest's ROS2 step as a known function of time: the
+    step is ROS2 for the system augmented by time, so the stage derivatives
+    of the spool states are their exact rates at t (k1) and minus them (k2),
+    the second stage sees the spool at t + h, and the substep is accepted on
+    the error of the rest alone. Same scratch and return value as :func:`advance`.
+    """
+    N = y.shape[0]
+    n = int(p[L.P_N_UNITS])
+    ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
+    i_s = 2 + n
+    f0 = ws[0:N]
+    k1 = ws[N:2 * N]
+    k2 = ws[2 * N:3 * N]
+    ystage = ws[3 * N:4 * N]
+    tmp = ws[4 * N:5 * N]
+    g0 = ws[5 * N:5 * N + L.N_QUAD]
+    g1 = ws[5 * N + L.N_QUAD:5 * N + 2 * L.N_QUAD]
+    o = 5 * N + 2 * L.N_QUAD
+    work = ws[o:o + work_size(n)]
+    o += work_size(n)
+    sp = ws[o:o + 3 * ns]  # spool states at t + h
+    sc = ws[o + 3 * ns:o + 6 * ns]
+    h_sp = ws[o + 6 * ns:o + 7 * ns]
+    h_try = ws[o + 7 * ns:o + 8 * ns]
+    sw = ws[o + 8 * ns:o + 8 * ns + 33]
+    spst = ws[o + 8 * ns + 33:o + 8 * ns + 36]
+    for j in range(ns):
+        sc[3 * j] = scale[i_s + j]
+        sc[3 * j + 1] = scale[i_s + ns + j]
+        sc[3 * j + 2] = scale[i_s + 2 * ns + j]
+        h_sp[j] = dt * 1e-2  # the same start in every control period (deterministic whatever came before)
+    h_min = dt * 1e-6
+    status = 0
+    t = 0.0
+    h = min(h_first[0], h_max, dt)
+    first = True
+    steps = 0
+    o_lj = ledger_jacobian_offset(n)
+    while t < dt * (1.0 - 1e-12):
+        h = min(h, dt - t)
+        st = evaluate(y, u, p, f0, g0, jac, True, h, work)
+        _factor_w(jac, h, n, ns, wrr, piv, wss)
+        # the spools over [t, t + h], from the same starting substep size on every try
+        for j in range(ns):
+            spst[0] = y[i_s + j]
+            spst[1] = y[i_s + ns + j]
+            spst[2] = y[i_s + 2 * ns + j]
+            h_try[j] = h_sp[j]
+            spool_advance(spst, u[j], h, p, sc[3 * j:3 * j + 3], h_try[j:j + 1], sw)
+            sp[3 * j] = spst[0]
+            sp[3 * j + 1] = spst[1]
+            sp[3 * j + 2] = spst[2]
+        for r in range(N):
+            k1[r] = f0[r]
+        _solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, True)
+        for r in range(N):
+            ystage[r] = y[r] + h * k1[r]
+        for j in range(ns):
+            ystage[i_s + j] = sp[3 * j]
+            ystage[i_s + ns + j] = sp[3 * j + 1]
+            ystage[i_s + 2 * ns + j] = sp[3 * j + 2]
+        evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
+        for r in range(N):
+            k2[r] -= 2.0 * k1[r]
+        for r in range(i_s, i_s + 3 * ns):
+            k2[r] = -f0[r]
+        _solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, True)
+        for r in range(N):
+            ystage[r] = 0.5 * h * (k1[r] + k2[r])
+        for r in range(i_s, i_s + 3 * ns):
+            ystage[r] = 0.0
+        _solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp, True)
+        err = _error_norm(y, ystage, p, scale, n)
+        if err > 1.0 and h > h_min:
+            h = max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
+            continue
+        if st > status:
+            status = st
+        for r in range(L.N_QUAD):
+            if not (L.QD_V_SUPPLY <= r < L.QD_V_SUPPLY + N_LEDGER_ROWS):
+                quad[r] += 0.5 * h * (g0[r] + g1[r])
+        gh = GAMMA * h
+        for r in range(N_LEDGER_ROWS):
+            row = o_lj + r * N
+            d1 = 0.0
+            d2 = 0.0
+            for c in range(N):
+                d1 += work[row + c] * k1[c]
+                d2 += work[row + c] * k2[c]
+            kl1 = g0[L.QD_V_SUPPLY + r] + gh * d1
+            kl2 = g1[L.QD_V_SUPPLY + r] - 2.0 * kl1 + gh * d2
+            quad[L.QD_V_SUPPLY + r] += h * (1.5 * kl1 + 0.5 * kl2)
+        for r in range(N):
+            y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
+        for j in range(ns):
+            y[i_s + j] = sp[3 * j]
+            y[i_s + ns + j] = sp[3 * j + 1]
+            y[i_s + 2 * ns + j] = sp[3 * j + 2]
+            h_sp[j] = h_try[j]
+        project_on_stops(y, p)
+        t += h
+        steps += 1
+        if first:
+            h_first[0] = h
+            first = False
+        grow = 2.0 if err < 0.0625 else 0.9 / math.sqrt(err)
+        h = min(h * grow, h_max)
+    for r in range(N):
+        if not math.isfinite(y[r]):
+            return STATUS_NONFINITE, steps
+    return status, steps
+
+
 def workspace_size(n_units: int, n_spools: int) -> int:
     N = L.state_size(n_units, n_spools)
-    return 5 * N + 2 * L.N_QUAD + work_size(n_units)
+    return 5 * N + 2 * L.N_QUAD + work_size(n_units) + 8 * n_spools + 36
 
 
 def error_scale(packed_params: np.ndarray, tolerance: float = 1.0) -> np.ndarray:
@@ -370,13 +624,15 @@ class FastIntegrator:
     ``tolerance`` scales the per-state error scales of :func:`error_scale`.
     """
 
-    def __init__(self, packed_params: np.ndarray, substeps: int = 10, tolerance: float = 1.0) -> None:
+    def __init__(self, packed_params: np.ndarray, substeps: int = 10, tolerance: float = 1.0,
+                 known_spool: bool = False) -> None:
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
         if not (math.isfinite(tolerance) and tolerance > 0):
             raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
         self.params = packed_params
         self.substeps = int(substeps)
+        self.known_spool = bool(known_spool) and int(packed_params[L.P_SPOOL_MODE]) == L.SPOOL_DYNAMIC
         n = int(packed_params[L.P_N_UNITS])
         ns = 1 if int(packed_params[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
         N = L.state_size(n, ns)
@@ -394,7 +650,8 @@ class FastIntegrator:
         self.substeps_taken = 0
 
     def advance(self, y: np.ndarray, quad: np.ndarray, u: np.ndarray, dt: float) -> int:
-        status, steps = advance(
+        fn = advance_known_spool if self.known_spool else advance
+        status, steps = fn(
             y, quad, u, dt, dt / self.substeps, self._h_first, self.params, self._scale,
             self._ws, self._jac, self._wrr, self._piv, self._wss,
         )
