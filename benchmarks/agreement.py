@@ -28,6 +28,12 @@
    initial state and the commands, so later runs (other integrator settings)
    are cheap.
 
+4. An integrator variant on the same random episodes (not the default):
+   ``FastIntegrator(known_spool=True)``, the spools integrated apart and fed
+   to the rest's ROS2 step as a known input (``fast.advance_known_spool``):
+   its errors, substeps and replay wall time next to the default's, measured
+   in the same process.
+
 tests/test_solvers.py asserts the limits; this script records the measured values.
 """
 
@@ -37,6 +43,7 @@ import argparse
 import hashlib
 import json
 import os
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -44,14 +51,18 @@ from pathlib import Path
 
 import numpy as np
 
-from orv_gym import simulation as S
-from orv_gym.integrate.fast import FastIntegrator
-from orv_gym.integrate.reference import ReferenceIntegrator
-from orv_gym.model import layout as L
-from orv_gym.model.initial import initial_state
-from orv_gym.model.system import muscle_pressures
-from orv_gym.params import SolverParams, preset
-from orv_gym.simulation import ArmTask, simulate_arm
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))  # this checkout's orv_gym, not an installed one
+
+from orv_gym import simulation as S  # noqa: E402
+from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
+from orv_gym.integrate.reference import ReferenceIntegrator  # noqa: E402
+from orv_gym.model import layout as L  # noqa: E402
+from orv_gym.model.initial import initial_state  # noqa: E402
+from orv_gym.model.system import muscle_pressures  # noqa: E402
+from orv_gym.params import SolverParams, preset  # noqa: E402
+from orv_gym.simulation import ArmTask, simulate_arm  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "agreement.json"
 CACHE = Path(__file__).parent / "results" / "random_reference.npz"
@@ -196,6 +207,40 @@ def summary(values: list[float]) -> dict:
     return {"median": float(np.median(values)), "max": float(np.max(values)), "min": float(np.min(values))}
 
 
+def variant_section(episodes: list[dict], refs: dict, solver: SolverParams = SolverParams()) -> dict:
+    """The default fast path and the known-spool variant on the same episodes: error, substeps, wall time."""
+    out = {}
+    for name, known in (("default", False), ("known_spool", True)):
+        for valve in ENV_IDS:
+            rows = []
+            for ep in (e for e in episodes if e["valve"] == valve):
+                warm = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, known_spool=known)
+                replay(ep["packed"], ep["y0"], ep["commands"][:2], warm)
+                integ = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, known_spool=known)
+                t0 = time.perf_counter()
+                res = replay(ep["packed"], ep["y0"], ep["commands"], integ)
+                wall = time.perf_counter() - t0
+                c = compare(res, refs[episode_key(ep)])
+                rows.append({"seed": ep["seed"], "max_angle_err_deg": c["max_angle_err_deg"],
+                             "pressure_err_kpa_p99": c["pressure_err_kpa_p99"],
+                             "substeps_per_step": integ.substeps_taken / len(ep["commands"]),
+                             "replay_us_per_step": wall / len(ep["commands"]) * 1e6})
+            out[f"{name}/{valve}"] = {
+                "episodes": rows,
+                "max_angle_err_deg": summary([r["max_angle_err_deg"] for r in rows]),
+                "substeps_per_step_mean": float(np.mean([r["substeps_per_step"] for r in rows])),
+                "replay_us_per_step_median": float(np.median([r["replay_us_per_step"] for r in rows])),
+            }
+            o = out[f"{name}/{valve}"]
+            print(f"variant {name:12s} {valve}: episode max angle error median {o['max_angle_err_deg']['median']:.4f} "
+                  f"max {o['max_angle_err_deg']['max']:.4f} deg, {o['substeps_per_step_mean']:.0f} substeps/step, "
+                  f"{o['replay_us_per_step_median']:.0f} us/step (replay)")
+    for valve in ENV_IDS:
+        out[f"known_spool_over_default_wall/{valve}"] = (out[f"known_spool/{valve}"]["replay_us_per_step_median"]
+                                                         / out[f"default/{valve}"]["replay_us_per_step_median"])
+    return out
+
+
 def random_section(episodes_per_valve: int, workers: int, solver: SolverParams = SolverParams()) -> dict:
     episodes = [random_episode(v, s) for v in ENV_IDS for s in range(episodes_per_valve)]
     refs = reference_runs(episodes, workers)
@@ -239,10 +284,12 @@ def random_section(episodes_per_valve: int, workers: int, solver: SolverParams =
                for label in YARDSTICK_FACTORS},
         }
         s = out["summary"][valve]
+        s["pressure_err_kpa_max"] = summary([r["pressure_err_kpa_max"] for r in rs])
         print(f"{valve}: episode max angle error median {s['max_angle_err_deg']['median']:.3f} deg, "
               f"max {s['max_angle_err_deg']['max']:.3f} deg; yardstick 1% flow median "
               f"{s['valve_flow_1pct_max_angle_err_deg']['median']:.3f}, 1% bulk median "
               f"{s['bulk_modulus_1pct_max_angle_err_deg']['median']:.3f} deg")
+    out["variants"] = variant_section(episodes, refs, solver)
     return out
 
 

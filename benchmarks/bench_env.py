@@ -28,8 +28,9 @@ Sections
    timed the same way. The replay must land on the env's final state (checked);
    env minus plant is the cost of everything else in ``env.step`` (wrappers,
    argument handling, baseline controller, observation, info dict);
-4. verdict against the target "direct mode at most 3x Pendulum-v1's step
-   cost" (direct mode with random actions, default wrappers, per env id).
+4. verdicts against issue 12's targets: direct mode with uniform random
+   actions at most 6x Pendulum-v1's step cost, with the baseline's smooth
+   commands at most 2x (default wrappers, per env id).
 
 Timed loops run with the garbage collector disabled.
 """
@@ -65,7 +66,8 @@ from orv_gym.model.initial import initial_state  # noqa: E402
 from orv_gym.params import SolverParams, preset  # noqa: E402
 from orv_gym.simulation import ArmTask  # noqa: E402
 
-TARGET_RATIO = 3.0  # direct-mode step cost / Pendulum-v1 step cost
+# direct-mode step cost / Pendulum-v1 step cost (issue 12)
+TARGETS = {"direct_random": 6.0, "direct_baseline_actions": 2.0}
 ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
 PENDULUM = "Pendulum-v1"
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_env.json"
@@ -348,8 +350,9 @@ def main(argv=None) -> int:
     verdicts, target_met = [], {}
     for valve, env_id in ENV_IDS.items():
         for key, label in ((f"{valve}/direct_random", "random actions"),
-                           (f"{valve}/direct_baseline_actions", "baseline actions (smooth), secondary")):
+                           (f"{valve}/direct_baseline_actions", "baseline actions (smooth)")):
             res = env_results[key]
+            TARGET_RATIO = TARGETS[key.split("/")[1]]
             met = res["ratio_to_pendulum"] <= TARGET_RATIO
             target_met[key] = met
             verdicts.append(
@@ -387,7 +390,7 @@ def main(argv=None) -> int:
         print("WARNING:", msg, file=sys.stderr)
     out = {
         "settings": {"episodes": episodes, "repeats": repeats, "quick": bool(args.quick),
-                     "target": f"direct-mode step <= {TARGET_RATIO:g}x Pendulum-v1 step",
+                     "target": {k: f"<= {v:g}x Pendulum-v1 step" for k, v in TARGETS.items()},
                      "timed": "env.step only (reset untimed), pre-drawn actions, GC disabled"},
         "warnings": warnings_out,
         "machine": machine,

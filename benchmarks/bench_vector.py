@@ -12,10 +12,19 @@ Sections
 0. machine info and load average (timings on a loaded 2-core box mean little;
    the load is stored with the numbers, before every section, and a warning
    is printed if it is high);
+T. parallel threshold: the batched env with the serial kernel
+   (``parallel=False``) and with the parallel one (``parallel=True``), same
+   seeds and actions, for N in ``THRESHOLD_NS``, both cases below,
+   interleaved repeats; the smallest N from which the parallel kernel wins
+   at every larger measured N is recorded (``crossover``) next to the
+   ``PARALLEL_MIN_ENVS`` in the code, and both kernels must end on the same
+   observations;
 1. warm-up: every workload of section 2 runs ``warmup_vector_steps`` steps
    untimed (numba compile or cache load, the env checker's first call, ...);
 2. env-steps per second, N = ``NS`` sub-envs, for
-     - ``gym.make_vec("orv_gym/ORVArm-v0", num_envs=N)``: the batched env,
+     - ``gym.make_vec("orv_gym/ORVArm-v0", num_envs=N)``: the batched env
+       (default ``parallel=None``: serial below ``PARALLEL_MIN_ENVS``, else
+       the kernel it measures faster),
      - ``gym.make_vec(..., vectorization_mode="sync")``: gymnasium's
        SyncVectorEnv over N single envs (each with the default wrappers
        TimeLimit, OrderEnforcing, PassiveEnvChecker),
@@ -30,34 +39,33 @@ Sections
    Each measurement: ``reset(seed)`` (untimed), then ``T_N`` vector steps in
    one timed block with the garbage collector disabled; T_N is at least
    ``min_vector_steps`` and at least ``env_steps / N`` (both per case, see
-   ``SETTINGS``; full settings, residual_zero and Pendulum-v1: two 500-step
-   episodes per sub-env, so the autoresets are inside the timed block, as in
-   training). env-steps = N x vector steps (Gymnasium's NEXT_STEP autoreset:
-   the step after an episode's end is a reset step, for all three kinds
-   alike; the number of ended episodes is recorded). The workloads are
-   measured ``repeats`` times, interleaved; the median is used. The batched
-   env and SyncVectorEnv over the single env are driven with the same seeds
-   and the same actions, so they must end on the same observations: checked
-   after the repeats;
-   then one extra, separate pass of the batched env with its compiled kernel
-   (``orv_gym.envs.vector.step_batch``) wrapped in a timer: the time inside
-   the compiled kernel (action scaling, baseline controller, plant
-   integration, observation) per env-step, i.e. the floor no batching of the
-   Python side can go below;
+   ``SETTINGS``). env-steps = N x vector steps (Gymnasium's NEXT_STEP
+   autoreset: the step after an episode's end is a reset step, for all three
+   kinds alike). The workloads are measured ``repeats`` times, interleaved;
+   the median is used. The batched env and SyncVectorEnv over the single env
+   are driven with the same seeds and the same actions, so they must end on
+   the same observations: checked after the repeats;
+   then one extra, separate pass of the batched env with the serial compiled
+   kernel wrapped in a timer: the compiled work per env-step (action
+   scaling, baseline controller, plant integration, observation) and the
+   Python side; from them two ceilings against SyncVectorEnv over our env:
+   zero Python overhead with the compiled work spread over all cores, and
+   free physics in both (Python sides only);
 3. SB3 training throughput (timesteps/s of ``model.learn`` only; env and
-   model construction excluded) for SAC and PPO with
-   ``VecMonitor(BatchedVecEnv(...))`` and with ``SubprocVecEnv`` (SB3's
-   ``make_vec_env``, each env in a Monitor), env kwargs ``SB3_ENV_KWARGS``,
-   net_arch ``NET_ARCH``, ``torch.set_num_threads(1)``; n_envs 2 for both
-   algorithms and 8 for PPO. Before ``learn`` every vec env does one untimed
-   reset and step (each fresh SubprocVecEnv worker loads numba's cache on its
-   first call, a start-up cost, not throughput) and is re-seeded. A callback records the time spent collecting
-   rollouts (env stepping, policy inference, buffer writes) apart from the
-   rest (gradient updates). Repeated ``sb3_repeats`` times, interleaved;
-   the median is used;
-4. verdict against the target "at N = 64 at least 10x the env-steps/s of
-   SyncVectorEnv over our single env and at least 2x SyncVectorEnv over
-   Pendulum-v1", for both cases of section 2.
+   model construction excluded) for SAC and PPO on our env with
+   ``VecMonitor(BatchedVecEnv(...))`` and with ``DummyVecEnv`` (SB3's
+   ``make_vec_env``, each env in a Monitor), env kwargs ``SB3_ENV_KWARGS``
+   (the shipped training defaults: residual mode, 5 ms agent period), and
+   the same algorithms on Pendulum-v1 in ``DummyVecEnv``; net_arch
+   ``NET_ARCH``, ``torch.set_num_threads(1)``; n_envs 2 for both algorithms
+   and 8 for PPO. Before ``learn`` every vec env does one untimed reset and
+   step and is re-seeded. A callback records the time spent collecting
+   rollouts apart from the rest (gradient updates). Repeated
+   ``sb3_repeats`` times, interleaved; the median is used;
+4. verdicts against issue 12's targets at N = 64 (``TARGETS``): residual
+   mode with zero action >= 1.2x SyncVectorEnv over Pendulum-v1, random
+   direct actions >= 2.5x SyncVectorEnv over our env (stated for an idle
+   2-core machine; the load is recorded).
 """
 
 from __future__ import annotations
@@ -279,8 +287,14 @@ def summarize(runs: list[dict]) -> dict:
 
 
 def kernel_share(w: Workload) -> dict:
-    """Separate pass of a batched workload with step_batch wrapped in a timer (not used for the rates)."""
+    """Separate pass of a batched workload with step_batch wrapped in a timer (not used for the rates).
+
+    The pass uses the serial kernel, so that ``kernel_us_per_env_step`` is the compiled work per env-step
+    (one core), whichever kernel the env would choose.
+    """
     original = V.step_batch
+    requested = w.env.parallel
+    w.env.parallel = False
     spent = [0.0, 0]
 
     def timed_step_batch(*args):
@@ -294,6 +308,7 @@ def kernel_share(w: Workload) -> dict:
         r = w.run()
     finally:
         V.step_batch = original
+        w.env.parallel = requested
     if spent[1] != w.steps:
         raise RuntimeError(f"{w.key}: timer saw {spent[1]} step_batch calls for {w.steps} steps")
     return {
@@ -366,13 +381,14 @@ def env_section(settings: dict) -> dict:
                 "batched_kernel_fraction": b["kernel"]["kernel_fraction"],
                 "kernel_only_over_sync_pendulum":
                     b["kernel"]["kernel_only_env_steps_per_s"] / p["env_steps_per_s_median"],
-                "batched_parallel_kernel": by_key[f"{case}/batched/N={n}"].env.parallel,
-                # ceilings: zero Python overhead in the batched env / zero physics in both
+                "batched_parallel_kernel": by_key[f"{case}/batched/N={n}"].env.uses_parallel,
+                # ceilings vs SyncVectorEnv over our env: the batched env with zero Python overhead and the
+                # serial kernel's work spread perfectly over the cores; and with free physics in both
+                # (SyncVectorEnv's step minus the same compiled work, over the batched env's Python side)
                 "ceiling_vs_sync_ours_free_python": (1e6 / s["env_steps_per_s_median"])
-                    / b["kernel"]["kernel_us_per_env_step"],
+                    / (b["kernel"]["kernel_us_per_env_step"] / max(1, numba.config.NUMBA_NUM_THREADS)),
                 "ceiling_vs_sync_ours_free_physics": max(
-                    1e6 / s["env_steps_per_s_median"] - b["kernel"]["kernel_us_per_env_step"]
-                    * (2.0 if by_key[f"{case}/batched/N={n}"].env.parallel else 1.0), 0.0)
+                    1e6 / s["env_steps_per_s_median"] - b["kernel"]["kernel_us_per_env_step"], 0.0)
                     / b["kernel"]["other_us_per_env_step"],
             })
     return {"build_s": build_s, "warmup_s": warmup_s, "batched_equals_sync_final_obs": same, "workloads": results, "table": table}
@@ -563,10 +579,10 @@ def verdicts(env: dict) -> tuple[list[str], dict, list[str]]:
             )
         notes.append(
             f"{case}, N={TARGET_N}: the batched env spends {row['batched_kernel_us_per_env_step']:.1f} us per env-step "
-            f"in the compiled kernel ({'parallel' if row['batched_parallel_kernel'] else 'serial'}) and "
+            f"of compiled work (serial kernel; the env chose the {'parallel' if row['batched_parallel_kernel'] else 'serial'} one) and "
             f"{row['batched_other_us_per_env_step']:.1f} us in Python; SyncVectorEnv over our env "
             f"{1e6 / row['sync_ours_env_steps_per_s']:.1f} us. Ceilings vs SyncVectorEnv over our env: "
-            f"{row['ceiling_vs_sync_ours_free_python']:.1f}x with zero Python overhead in the batched env, "
+            f"{row['ceiling_vs_sync_ours_free_python']:.1f}x with zero Python overhead in the batched env and the work on all cores, "
             f"{row['ceiling_vs_sync_ours_free_physics']:.1f}x with free physics in both (Python sides only)."
         )
     return lines, met, notes

@@ -144,7 +144,7 @@ def test_parallel_kernel_equals_serial_bit_for_bit(env_id, mode):
     kwargs = {"action_mode": mode, "agent_dt": 0.002, **KW}
     serial = gym.make_vec(env_id, num_envs=n, parallel=False, **kwargs)
     parallel = gym.make_vec(env_id, num_envs=n, parallel=True, **kwargs)
-    assert not serial.parallel and parallel.parallel
+    assert serial.parallel is False and parallel.parallel is True
     rng = np.random.default_rng(2)
     actions = rng.uniform(-1, 1, (steps,) + serial.action_space.shape).astype(np.float32)
     a, _ = serial.reset(seed=5)
@@ -156,15 +156,27 @@ def test_parallel_kernel_equals_serial_bit_for_bit(env_id, mode):
         for x, y in zip(ra[:4], rb[:4]):
             assert np.array_equal(x, y), k
         assert np.array_equal(ra[4]["angle_rad"], rb[4]["angle_rad"])
+        assert not serial.uses_parallel and parallel.uses_parallel
     assert np.array_equal(serial._F, parallel._F)
 
 
-def test_parallel_is_chosen_by_batch_size():
-    from orv_gym.envs.vector import PARALLEL_MIN_ENVS
+def test_kernel_choice_by_batch_size_and_measurement():
+    from orv_gym.envs.vector import PARALLEL_MIN_ENVS, PROBE_CALLS
 
     small = gym.make_vec("orv_gym/ORVArm-v0", num_envs=max(1, PARALLEL_MIN_ENVS - 1))
     large = gym.make_vec("orv_gym/ORVArm-v0", num_envs=PARALLEL_MIN_ENVS)
-    assert not small.parallel and large.parallel
+    forced = gym.make_vec("orv_gym/ORVArm-v0", num_envs=PARALLEL_MIN_ENVS, parallel=False)
+    for venv in (small, large, forced):
+        venv.reset(seed=0)
+    used = []
+    for _ in range(2 * PROBE_CALLS):
+        zero = np.zeros(large.action_space.shape, np.float32)
+        r_large, r_forced = large.step(zero), forced.step(zero)
+        small.step(np.zeros(small.action_space.shape, np.float32))
+        used.append(large.uses_parallel)
+        assert np.array_equal(r_large[0], r_forced[0])  # whichever kernel: the same results
+    assert not small.uses_parallel and not forced.uses_parallel
+    assert used[:-1] == [k % 2 == 1 for k in range(2 * PROBE_CALLS - 1)]  # the probe alternates
 
 
 def test_sub_env_buffers_are_rows_of_the_stack():

@@ -14,7 +14,7 @@ semantics (``metadata["autoreset_mode"]``, default ``NEXT_STEP``).
 
 from __future__ import annotations
 
-import math
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -29,10 +29,17 @@ from .buffers import STATUS_TEXT, check_actions, step_info
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
-# batches of at least this many sub-envs are stepped by the parallel kernel
-# (numba threads, K.step_batch_parallel); below it the serial K.step_batch.
-# Chosen by measurement (benchmarks/bench_vector.py, "parallel threshold").
-PARALLEL_MIN_ENVS = 8
+# Batches below PARALLEL_MIN_ENVS sub-envs always use the serial kernel
+# (K.step_batch); from it on (parallel=None, the default) the env measures:
+# every PROBE_PERIOD steps it times PROBE_CALLS steps with each kernel,
+# alternating, and uses the faster one until the next probe. The parallel
+# kernel (K.step_batch_parallel, numba threads) pays only if the cores are
+# free: on a loaded machine a thread that waits for a core stalls every call.
+# Both give the same results bit for bit, so the choice never changes them.
+# Threshold from benchmarks/bench_vector.py ("threshold" section).
+PARALLEL_MIN_ENVS = 16
+PROBE_PERIOD = 500
+PROBE_CALLS = 4
 
 
 def step_batch(active, F, C, actions, obs, m, k0, status, parallel=False):
@@ -47,8 +54,10 @@ class MuscleArmVectorEnv(VectorEnv):
     """N independent arms, one compiled step call; the single env's kwargs apply to every arm.
 
     ``parallel``: step the arms on numba's threads (True), one after another
-    (False), or by batch size (None: parallel from ``PARALLEL_MIN_ENVS`` arms).
-    Either way the results are the same bit for bit.
+    (False), or choose (None: serial below ``PARALLEL_MIN_ENVS`` arms, from
+    there on whichever kernel measures faster, re-measured every
+    ``PROBE_PERIOD`` steps). Either way the results are the same bit for bit;
+    ``uses_parallel`` tells which kernel the last step used.
     """
 
     env_class: type[MuscleArmEnv] = ORVArmEnv
@@ -82,7 +91,10 @@ class MuscleArmVectorEnv(VectorEnv):
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._active = np.ones(self.num_envs, dtype=bool)
-        self.parallel = (self.num_envs >= PARALLEL_MIN_ENVS) if parallel is None else bool(parallel)
+        self.parallel = None if parallel is None else bool(parallel)
+        self.uses_parallel = bool(parallel)
+        self._calls = 0
+        self._probe_s = [0.0, 0.0]
         # every sub-env's run-time arrays live in one block: stack the blocks, rebind the sub-envs to the rows
         self._F = np.stack([env.buffers.block for env in self.envs])
         for i, env in enumerate(self.envs):
@@ -148,7 +160,7 @@ class MuscleArmVectorEnv(VectorEnv):
                 except RuntimeError:
                     raise RuntimeError(f"sub-env {i} must be reset before stepping") from None
                 self._k0[i] = env.control_instant
-        step_batch(active, self._F, self._C, a, self._obs, self._m, self._k0, self._status, self.parallel)
+        self._step_kernel(active, a)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         finals: list[tuple[int, np.ndarray, dict]] = []
         status = self._status.tolist()
@@ -177,6 +189,27 @@ class MuscleArmVectorEnv(VectorEnv):
             infos = self._add_info(infos, info, i)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _step_kernel(self, active: np.ndarray, actions: np.ndarray) -> None:
+        """One call of the serial or the parallel kernel (see ``parallel``), timing it while probing."""
+        args = (active, self._F, self._C, actions, self._obs, self._m, self._k0, self._status)
+        if self.parallel is not None or self.num_envs < PARALLEL_MIN_ENVS:
+            self.uses_parallel = bool(self.parallel)
+            step_batch(*args, parallel=self.uses_parallel)
+            return
+        c = self._calls % PROBE_PERIOD
+        self._calls += 1
+        if c >= 2 * PROBE_CALLS:
+            step_batch(*args, parallel=self.uses_parallel)
+            return
+        par = c % 2 == 1
+        t0 = time.perf_counter()
+        step_batch(*args, parallel=par)
+        self._probe_s[par] += time.perf_counter() - t0
+        self.uses_parallel = par
+        if c == 2 * PROBE_CALLS - 1:
+            self.uses_parallel = self._probe_s[1] < self._probe_s[0]
+            self._probe_s = [0.0, 0.0]
 
     def _batched_info(self, active: np.ndarray) -> dict[str, Any]:
         """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks)."""

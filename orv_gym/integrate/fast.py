@@ -484,9 +484,8 @@ def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
     tmp = ws[4 * N:5 * N]
     g0 = ws[5 * N:5 * N + L.N_QUAD]
     g1 = ws[5 * N + L.N_QUAD:5 * N + 2 * L.N_QUAD]
-    o = 5 * N + 2 * L.N_QUAD
-    work = ws[o:o + work_size(n)]
-    o += work_size(n)
+    o = ws.shape[0] - (8 * ns + 36)  # the spool scratch is the workspace's tail
+    work = ws[5 * N + 2 * L.N_QUAD:o]
     sp = ws[o:o + 3 * ns]  # spool states at t + h
     sc = ws[o + 3 * ns:o + 6 * ns]
     h_sp = ws[o + 6 * ns:o + 7 * ns]
