@@ -297,9 +297,9 @@ def kernel_share(w: Workload) -> dict:
     w.env.parallel = False
     spent = [0.0, 0]
 
-    def timed_step_batch(*args):
+    def timed_step_batch(*args, **kwargs):
         t0 = time.perf_counter()
-        original(*args)  # serial or parallel, as the env chose
+        original(*args, **kwargs)  # the serial kernel: the env's parallel is False in this pass
         spent[0] += time.perf_counter() - t0
         spent[1] += 1
 
@@ -361,6 +361,7 @@ def env_section(settings: dict) -> dict:
     print("2. compiled-kernel share of the batched env (separate pass) ...", flush=True)
     for w in workloads:
         if w.kind == "batched":
+            results[w.key]["uses_parallel_after_repeats"] = bool(w.env.uses_parallel)
             results[w.key]["kernel"] = kernel_share(w)
 
     table = []
@@ -381,7 +382,7 @@ def env_section(settings: dict) -> dict:
                 "batched_kernel_fraction": b["kernel"]["kernel_fraction"],
                 "kernel_only_over_sync_pendulum":
                     b["kernel"]["kernel_only_env_steps_per_s"] / p["env_steps_per_s_median"],
-                "batched_parallel_kernel": by_key[f"{case}/batched/N={n}"].env.uses_parallel,
+                "batched_parallel_kernel": b["uses_parallel_after_repeats"],
                 # ceilings vs SyncVectorEnv over our env: the batched env with zero Python overhead and the
                 # serial kernel's work spread perfectly over the cores; and with free physics in both
                 # (SyncVectorEnv's step minus the same compiled work, over the batched env's Python side)
@@ -422,7 +423,7 @@ def threshold_section(settings: dict) -> dict:
         first = next((n for n in ns if all(m in wins for m in ns if m >= n)), None)
         crossover[case] = first
     return {"rows": rows, "crossover": crossover, "parallel_min_envs_in_code": V.PARALLEL_MIN_ENVS,
-            "numba_threads": numba.config.NUMBA_NUM_THREADS}
+            "numba_threads": numba.config.NUMBA_NUM_THREADS, "numba_threading_layer": numba.threading_layer()}
 
 
 # ---------------------------------------------------------------------------

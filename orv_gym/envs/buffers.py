@@ -104,8 +104,13 @@ def check_actions(actions: Any, shape: tuple[int, ...], batched: bool = False) -
         else:
             raise ValueError(f"{what} must have shape {shape}, got shape {a.shape}: {actions!r}")
     # a finite sum means every entry is finite (NaN and inf propagate); only
-    # a non-finite sum needs the element-wise check (it may be an overflow)
-    if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
+    # a non-finite sum needs the element-wise check (it may be an overflow).
+    # Small arrays: Python's sum over a list beats numpy's reduction machinery.
+    if a.size <= 16:
+        finite = math.isfinite(sum(a.ravel().tolist()))
+    else:
+        finite = math.isfinite(float(a.sum()))
+    if not finite and not np.all(np.isfinite(a)):
         if batched:
             bad = sorted(set(np.nonzero(~np.isfinite(a))[0].tolist()))
             raise ValueError(f"actions must be finite (no NaN or inf); non-finite in sub-env(s) {bad}")
@@ -134,20 +139,26 @@ def step_info(sig: np.ndarray, time_s, n: int, ns: int) -> dict[str, Any]:
     b = K.N_SIG
     if sig.ndim == 1:
         s = sig.tolist()
-        info = {"time_s": time_s}
-        for key, col in _FLOATS:
-            info[key] = s[col]
-        info["error_rad"] = s[K.SIG_REFERENCE] - s[K.SIG_ANGLE]
-        info["supply_pressure_pa"] = s[K.SIG_SUPPLY]
-        info["muscle_pressures_pa"] = sig[b:b + n].copy()
-        info["spool_m"] = sig[b + n:b + n + ns].copy()
-        info["valve_command_v"] = sig[b + n + ns:b + n + 2 * ns].copy()
-        info["recruitment_state"] = int(s[K.SIG_RECRUITMENT])
-        info["priming"] = bool(s[K.SIG_PRIMING])
-        for key, col in _FLOATS_2:
-            info[key] = s[col]
-        info["control_steps"] = int(s[K.SIG_CONTROL_STEPS])
-        return info
+        tail = sig[b:b + n + 2 * ns].copy()  # one copy, three views of it
+        return {
+            "time_s": time_s,
+            "angle_rad": s[K.SIG_ANGLE],
+            "rate_rad_s": s[K.SIG_RATE],
+            "reference_rad": s[K.SIG_REFERENCE],
+            "error_rad": s[K.SIG_REFERENCE] - s[K.SIG_ANGLE],
+            "supply_pressure_pa": s[K.SIG_SUPPLY],
+            "muscle_pressures_pa": tail[:n],
+            "spool_m": tail[n:n + ns],
+            "valve_command_v": tail[n + ns:],
+            "recruitment_state": int(s[K.SIG_RECRUITMENT]),
+            "priming": s[K.SIG_PRIMING] != 0.0,
+            "kth": s[K.SIG_KTH],
+            "step_iae_rad_s": s[K.SIG_STEP_IAE],
+            "work_j": s[K.SIG_WORK],
+            "energy_in_j": s[K.SIG_E_IN],
+            "energy_supply_j": s[K.SIG_E_SUPPLY],
+            "control_steps": int(s[K.SIG_CONTROL_STEPS]),
+        }
     info = {"time_s": np.asarray(time_s, dtype=float)}
     for key, col in _FLOATS:
         info[key] = sig[:, col].copy()

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import math
 
+import os
+
+import numba
 from numba import njit, prange
 
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
@@ -18,6 +21,14 @@ from ..integrate.fast import advance
 from ..model import layout as L
 from ..model.system import muscle_pressures
 from ..reference import half_cosine
+
+# The parallel batched kernel runs on numba's "workqueue" threading layer unless
+# the user chose one (NUMBA_THREADING_LAYER): its idle threads sleep, while the
+# OpenMP layer's spin after every parallel call and, on a busy 2-core machine,
+# take the core the next call needs (measured: the parallel kernel 0.1-0.4x the
+# serial one at N <= 16 with OpenMP's default wait policy, >= 1x with workqueue).
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 MODE_DIRECT = 0
 MODE_RESIDUAL = 1

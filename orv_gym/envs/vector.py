@@ -17,11 +17,9 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import njit
 
 from . import kernel as K
 from .base import MuscleArmEnv
@@ -36,8 +34,9 @@ from .orv_arm import ORVArmEnv
 # kernel (K.step_batch_parallel, numba threads) pays only if the cores are
 # free: on a loaded machine a thread that waits for a core stalls every call.
 # Both give the same results bit for bit, so the choice never changes them.
-# Threshold from benchmarks/bench_vector.py ("threshold" section).
-PARALLEL_MIN_ENVS = 16
+# Threshold: where the parallel kernel starts to win in benchmarks/bench_vector.py
+# ("threshold" section, bench_vector.json: crossover N = 8 for both cases).
+PARALLEL_MIN_ENVS = 8
 PROBE_PERIOD = 500
 PROBE_CALLS = 4
 
