@@ -34,9 +34,11 @@ from .orv_arm import ORVArmEnv
 # kernel (K.step_batch_parallel, numba threads) pays only if the cores are
 # free: on a loaded machine a thread that waits for a core stalls every call.
 # Both give the same results bit for bit, so the choice never changes them.
-# Threshold: where the parallel kernel starts to win in benchmarks/bench_vector.py
-# ("threshold" section, bench_vector.json: crossover N = 8 for both cases).
-PARALLEL_MIN_ENVS = 8
+# Threshold: where the parallel kernel won at every larger N in
+# benchmarks/bench_vector.py ("threshold" section of bench_vector.json:
+# N = 32 with random direct actions, 64 in residual mode, on a loaded machine;
+# the crossover moves with the load, which is why the probe decides above it).
+PARALLEL_MIN_ENVS = 32
 PROBE_PERIOD = 500
 PROBE_CALLS = 4
 
