@@ -28,8 +28,9 @@ Sections
    timed the same way. The replay must land on the env's final state (checked);
    env minus plant is the cost of everything else in ``env.step`` (wrappers,
    argument handling, baseline controller, observation, info dict);
-4. verdict against the target "direct mode at most 3x Pendulum-v1's step
-   cost" (direct mode with random actions, default wrappers, per env id).
+4. verdicts against issue 12's targets: direct mode with uniform random
+   actions at most 6x Pendulum-v1's step cost, with the baseline's smooth
+   commands at most 2x (default wrappers, per env id).
 
 Timed loops run with the garbage collector disabled.
 """
@@ -38,32 +39,34 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
+import os
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import load_average, machine_info  # noqa: E402  (also puts this checkout first on sys.path)
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-import _common as common  # noqa: E402
 import gymnasium as gym  # noqa: E402
-import numba  # noqa: E402
-from _common import source_fingerprint  # noqa: E402
 
 import orv_gym  # noqa: E402,F401  (registers the envs)
-from orv_gym import ENV_IDS  # noqa: E402
-from orv_gym.baseline_policy import BaselinePolicy  # noqa: E402
+from agents.baseline import BaselinePolicy  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
 from orv_gym.model.initial import initial_state  # noqa: E402
 from orv_gym.params import SolverParams, preset  # noqa: E402
-from orv_gym.tasks import ArmTask  # noqa: E402
+from orv_gym.simulation import ArmTask  # noqa: E402
 
-TARGET_RATIO = 3.0  # direct-mode step cost / Pendulum-v1 step cost
+# direct-mode step cost / Pendulum-v1 step cost (issue 12)
+TARGETS = {"direct_random": 6.0, "direct_baseline_actions": 2.0}
+ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
 PENDULUM = "Pendulum-v1"
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_env.json"
 # name -> (action_mode, policy); policy: random | zero | baseline
@@ -80,9 +83,8 @@ CONFIGS = {
 # 0. machine info
 
 
-def machine_info() -> dict:
-    return common.machine_info(numpy=np.__version__, numba=numba.__version__, gymnasium=gym.__version__,
-                               **source_fingerprint(("orv_gym", "agents")))
+
+
 
 
 # ---------------------------------------------------------------------------
@@ -307,8 +309,9 @@ def main(argv=None) -> int:
     verdicts, target_met = [], {}
     for valve, env_id in ENV_IDS.items():
         for key, label in ((f"{valve}/direct_random", "random actions"),
-                           (f"{valve}/direct_baseline_actions", "baseline actions (smooth), secondary")):
+                           (f"{valve}/direct_baseline_actions", "baseline actions (smooth)")):
             res = env_results[key]
+            TARGET_RATIO = TARGETS[key.split("/")[1]]
             met = res["ratio_to_pendulum"] <= TARGET_RATIO
             target_met[key] = met
             verdicts.append(
@@ -339,14 +342,14 @@ def main(argv=None) -> int:
     for v in verdicts:
         print(v)
 
-    load_end = common.load_average()
+    load_end = load_average()
     if load_end and machine["nproc"] and load_end[0] > 0.5 * machine["nproc"]:
         msg = f"load average at the end {load_end}: timings may be disturbed"
         warnings_out.append(msg)
         print("WARNING:", msg, file=sys.stderr)
     out = {
         "settings": {"episodes": episodes, "repeats": repeats, "quick": bool(args.quick),
-                     "target": f"direct-mode step <= {TARGET_RATIO:g}x Pendulum-v1 step",
+                     "target": {k: f"<= {v:g}x Pendulum-v1 step" for k, v in TARGETS.items()},
                      "timed": "env.step only (reset untimed), pre-drawn actions, GC disabled"},
         "warnings": warnings_out,
         "machine": machine,
@@ -359,7 +362,17 @@ def main(argv=None) -> int:
         "load_average_end": load_end,
         "wall_s": time.perf_counter() - started,
     }
-    common.write_json(args.out, out, allow_nan=False)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=args.out.name + ".", suffix=".tmp", dir=args.out.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(out, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, args.out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
     print(f"\nwrote {args.out}")
     return 0
 
