@@ -197,9 +197,9 @@ def recruitment_fidelity_section(grid_all: Sequence[dict], qn_all: Sequence[dict
     if len(laws) < 2:
         return out + ["(both laws are needed: run with --study paper)", ""]
     index = {(r["valve"], r["controller"], r["kth"], r["dtheta_deg"], r["mass_kg"]): r for r in grid_all}
-    header = ["rise (deg)", "mass (kg)", "valve"]
-    for law in laws:
-        header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+    law_columns = [f"{law} {name}" for law in laws
+                   for name in ("re-slack", "late (deg)", "dip (deg)", "dwell (s)", "IAE")]
+    header = ["rise (deg)", "mass (kg)", "valve", *law_columns]
     conds = sorted({(r["dtheta_deg"], r["mass_kg"]) for r in grid_all if r["kth"] == 1.0})
 
     def cells(r):
@@ -239,17 +239,13 @@ def recruitment_fidelity_section(grid_all: Sequence[dict], qn_all: Sequence[dict
     ref = [r for r in grid_all if is_reference_row(r)]
     kths = sorted({r["kth"] for r in ref}, reverse=True)
     if ref:
-        header = ["k_th", "valve"]
-        for law in laws:
-            header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+        header = ["k_th", "valve", *law_columns]
         ref_index = {(r["valve"], r["controller"], r["kth"]): r for r in ref}
         body = [[f"{k:g}", v.upper()] + [c for law in laws for c in cells(ref_index.get((v, law, k)))]
                 for k in kths for v in valves]
         out += ["### Every k_th of the study's sweep (reference case)", "", markdown_table(header, body), ""]
     if qn_all:
-        header = ["Q_N (l/min)", "valve"]
-        for law in laws:
-            header += [f"{law} re-slack", f"{law} late (deg)", f"{law} dip (deg)", f"{law} dwell (s)", f"{law} IAE"]
+        header = ["Q_N (l/min)", "valve", *law_columns]
         q_index = {(r["valve"], r["controller"], r["qn_lpm"]): r for r in qn_all}
         body = [[f"{q:g}", v.upper()] + [c for law in laws for c in cells(q_index.get((v, law, q)))]
                 for q in sorted({r["qn_lpm"] for r in qn_all}) for v in valves]

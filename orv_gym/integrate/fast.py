@@ -249,6 +249,33 @@ def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, 
     return status
 
 
+
+@njit(cache=True)
+def _advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N):
+    """The ROS2 update of the state and the ledgers from the two stages of one substep.
+
+    The energy ledgers (no Jacobian rows in W) take the trapezoidal rule on the
+    stage values; the volume ledgers take the same Rosenbrock stages as the
+    state, their Jacobian rows included, so that sum(m) - V_supply + V_vent and
+    V_gas - V_supply + V_pump - V_relief are conserved to rounding.
+    """
+    for r in range(L.N_QUAD):
+        if not (L.QD_V_SUPPLY <= r < L.QD_V_SUPPLY + N_LEDGER_ROWS):
+            quad[r] += 0.5 * h * (g0[r] + g1[r])
+    gh = GAMMA * h
+    for r in range(N_LEDGER_ROWS):
+        row = o_lj + r * N
+        d1 = 0.0
+        d2 = 0.0
+        for c in range(N):
+            d1 += work[row + c] * k1[c]
+            d2 += work[row + c] * k2[c]
+        kl1 = g0[L.QD_V_SUPPLY + r] + gh * d1
+        kl2 = g1[L.QD_V_SUPPLY + r] - 2.0 * kl1 + gh * d2
+        quad[L.QD_V_SUPPLY + r] += h * (1.5 * kl1 + 0.5 * kl2)
+    for r in range(N):
+        y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
+
 @njit(cache=True)
 def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """Advance state ``y`` and ledgers ``quad`` by ``dt`` with inputs ``u`` held; in place.
@@ -297,26 +324,11 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
             continue
         if st > status:
             status = st
-        for r in range(L.N_QUAD):
-            if not (L.QD_V_SUPPLY <= r < L.QD_V_SUPPLY + N_LEDGER_ROWS):
-                quad[r] += 0.5 * h * (g0[r] + g1[r])
         # the volume ledgers take the same Rosenbrock stages as the state, their
         # Jacobian rows included, so that sum(m) - V_supply + V_vent and
         # V_gas - V_supply + V_pump - V_relief are conserved to rounding
         o_lj = ledger_jacobian_offset(n)
-        gh = GAMMA * h
-        for r in range(N_LEDGER_ROWS):
-            row = o_lj + r * N
-            d1 = 0.0
-            d2 = 0.0
-            for c in range(N):
-                d1 += work[row + c] * k1[c]
-                d2 += work[row + c] * k2[c]
-            kl1 = g0[L.QD_V_SUPPLY + r] + gh * d1
-            kl2 = g1[L.QD_V_SUPPLY + r] - 2.0 * kl1 + gh * d2
-            quad[L.QD_V_SUPPLY + r] += h * (1.5 * kl1 + 0.5 * kl2)
-        for r in range(N):
-            y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
+        _advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
         project_on_stops(y, p)
         t += h
         steps += 1
@@ -472,6 +484,11 @@ def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
     of the spool states are their exact rates at t (k1) and minus them (k2),
     the second stage sees the spool at t + h, and the substep is accepted on
     the error of the rest alone. Same scratch and return value as :func:`advance`.
+
+    Not the default: measured slower and less accurate under random actions
+    (``benchmarks/agreement.py``, docs/model.md §9); kept as the measured
+    alternative. Its step-size control repeats :func:`advance`'s few lines on
+    purpose, so that the default loop stays free of the variant's branches.
     """
     N = y.shape[0]
     n = int(p[L.P_N_UNITS])
@@ -544,22 +561,7 @@ def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
             continue
         if st > status:
             status = st
-        for r in range(L.N_QUAD):
-            if not (L.QD_V_SUPPLY <= r < L.QD_V_SUPPLY + N_LEDGER_ROWS):
-                quad[r] += 0.5 * h * (g0[r] + g1[r])
-        gh = GAMMA * h
-        for r in range(N_LEDGER_ROWS):
-            row = o_lj + r * N
-            d1 = 0.0
-            d2 = 0.0
-            for c in range(N):
-                d1 += work[row + c] * k1[c]
-                d2 += work[row + c] * k2[c]
-            kl1 = g0[L.QD_V_SUPPLY + r] + gh * d1
-            kl2 = g1[L.QD_V_SUPPLY + r] - 2.0 * kl1 + gh * d2
-            quad[L.QD_V_SUPPLY + r] += h * (1.5 * kl1 + 0.5 * kl2)
-        for r in range(N):
-            y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
+        _advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
         for j in range(ns):
             y[i_s + j] = sp[3 * j]
             y[i_s + ns + j] = sp[3 * j + 1]
