@@ -7,6 +7,11 @@ score it exactly like a trained model, on ``ORVArm-v0`` / ``MVSArm-v0`` in
 task) and keeps the controller's memory (PI integral, recruitment and
 priming memory, hysteresis-compensation direction) in the recurrent ``state``
 that SB3 threads through ``predict``, reset where ``episode_start`` is set.
+
+Like a saved model, it carries the env settings it acts for
+(``env_settings``: ``action_mode="direct"`` and its ``agent_dt``) and
+:meth:`BaselinePolicy.check_env` refuses an env with other settings (or
+another number of units or preview horizons) in one line naming them.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from .controller import (
 )
 from .envs import kernel
 from .envs.observation import ObservationLayout
+from .envs.settings import env_settings, mismatch, settings_of
 from .model import layout
 from .params import ControllerParams, SystemParams
 from .tasks import ArmTask
@@ -63,6 +69,7 @@ class BaselinePolicy:
         # the entries the controller reads, resolved once
         self._i_angle, self._i_task, self._i_supply = layout_.angle, layout_.task.start, layout_.supply
         self._i_phase, self._pressures_in = layout_.phase, layout_.pressures
+        self.env_settings = env_settings("direct", self.agent_dt, controller, kth)
 
     @classmethod
     def from_env(cls, env: Any) -> BaselinePolicy:
@@ -72,6 +79,23 @@ class BaselinePolicy:
                 f"BaselinePolicy acts through action_mode='direct', the env has {getattr(base, 'action_mode', None)!r}"
             )
         return cls(base.nominal, base.agent_dt, len(base.preview_s), base.kth, base.controller)
+
+    def check_env(self, env: Any) -> None:
+        """Raise ValueError (one line, naming the setting) unless this policy was built for an env like ``env``."""
+        base = env.unwrapped
+        problems = []
+        differs = mismatch(self.env_settings, settings_of(base.action_space))
+        if differs:
+            problems.append(differs)
+        elif getattr(base, "action_mode", None) != "direct" or abs(float(base.agent_dt) - self.agent_dt) > 1e-12:
+            problems.append(f"action_mode 'direct' agent_dt {self.agent_dt!r} (policy) != "
+                            f"{getattr(base, 'action_mode', None)!r} {getattr(base, 'agent_dt', None)!r} (env)")
+        if getattr(base, "n_units", None) != self.n_units or len(getattr(base, "preview_s", ())) != self.n_preview:
+            problems.append(f"units {self.n_units} / {self.n_preview} preview horizons (policy) != "
+                            f"{getattr(base, 'n_units', None)} / {len(getattr(base, 'preview_s', ()))} (env)")
+        if problems:
+            raise ValueError(f"BaselinePolicy was built for another env: {'; '.join(problems)}; "
+                             "build it with BaselinePolicy.from_env(env)")
 
     def initial_state(self, n_envs: int) -> np.ndarray:
         state = np.zeros((n_envs, self.state_size))

@@ -4,7 +4,8 @@
     orv-evaluate --policies baseline,runs/orv_sac_s0 --plots
     orv-evaluate --grid reference --kth 1,0.9,0.8 --valves mvs
     orv-evaluate --dtheta 20 30 --mass 2.2 --out /tmp/eval
-    orv-evaluate --study paper                      # the study's parametric studies -> docs/reproduction.md
+    orv-evaluate --study paper                      # the study's parametric studies -> results/reproduction.md
+    orv-evaluate --study paper --update-docs        # ... -> docs/reproduction.md and docs/figures/ (tracked)
 
 Every policy goes through the same environment roll-out and the same metric
 code (orv_gym.evaluation). Outputs in --out: results.csv (one row per
@@ -75,8 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "MVS baseline take the failed unit out of its order, the ORV cannot")
     p.add_argument("--study", choices=["paper"],
                    help="paper: the study's parametric studies with the baseline, both controller laws")
-    p.add_argument("--docs", default="docs",
-                   help="with --study: folder for reproduction.md and figures/ (default docs)")
+    p.add_argument("--docs", default=None,
+                   help="with --study: folder for reproduction.md and figures/ (default: --out)")
+    p.add_argument("--update-docs", action="store_true",
+                   help="with --study: write reproduction.md and figures/ into docs/ (the tracked files)")
     p.add_argument("--no-progress", action="store_true", help="no progress counter on stderr")
     return p
 
@@ -161,8 +164,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     _check_out(parser, out)
     study = args.study == "paper"
+    if (args.docs or args.update_docs) and not study:
+        parser.error("--docs and --update-docs go with --study paper")
+    if args.docs and args.update_docs and Path(args.docs) != Path("docs"):
+        parser.error(f"--update-docs writes docs/; --docs {args.docs!r} names another folder: give one of them")
+    docs = Path(args.docs) if args.docs else (Path("docs") if args.update_docs else out)
     if study:
-        _check_out(parser, Path(args.docs), "--docs")
+        _check_out(parser, docs, "--docs")
     fault_names = [f.strip() for f in (args.faults or "").split(",") if f.strip()]
     unknown = [f for f in fault_names if f not in NAMED_SCENARIOS]
     if unknown:
@@ -209,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     written = [out / "results.csv", out / "summary.md", *figures]
     if study:
         bench = extra_results[0] if extra_results else None
-        doc = evaluation.write_study(rows, trajectories, bench, Path(args.docs), conditions, valves, command,
+        doc = evaluation.write_study(rows, trajectories, bench, docs, conditions, valves, command,
                             wall_s=time.perf_counter() - started)
         written += doc
     total_s = time.perf_counter() - started

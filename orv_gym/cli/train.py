@@ -4,9 +4,10 @@
     orv-train --resume runs/orv_sac            # continue from the last checkpoint
     tensorboard --logdir runs/orv_sac/tb
 
-Defaults per env id and algorithm ship with the package (orv_gym/hyperparams.yml,
-env kwargs included: the shipped defaults train a residual policy on top of the
-study's controller at a 5 ms agent period). The run folder gets the resolved
+Defaults per env id and algorithm ship with the package (orv_gym/hyperparams/<algo>.yml,
+the RL Zoo's layout, env kwargs included: the shipped defaults train a residual
+policy on top of the study's controller at a 5 ms agent period); --hyperparams
+takes such a file (the one rl_zoo3.train --conf-file reads) or a folder of them. The run folder gets the resolved
 config and library versions first, then TensorBoard logs, evaluations, atomic
 checkpoints (model, VecNormalize statistics, replay buffer) and the final and
 best models; see orv_gym.training.
@@ -19,6 +20,7 @@ import sys
 from collections.abc import Sequence
 
 from ..training import TrainingError, resume, train
+from .arguments import integer
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,13 +34,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="dummy / subproc (SB3) or batched (all envs in one compiled call)")
     p.add_argument("--env-kwargs", default=None,
                    help="JSON object or k=v,k=v, merged over the hyperparameters' env_kwargs")
-    p.add_argument("--hyperparams", default=None, help="YAML file (default: the shipped orv_gym/hyperparams.yml)")
+    p.add_argument("--hyperparams", default=None,
+                   help="RL Zoo-style YAML (env id or default -> hyperparameters) or a folder of <algo>.yml "
+                        "(default: the shipped orv_gym/hyperparams/)")
     p.add_argument("--eval-freq", type=int, default=10000, help="env steps between evaluations (0: none)")
     p.add_argument("--save-freq", type=int, default=20000, help="env steps between checkpoints (0: none)")
     p.add_argument("--resume", default=None, help="run folder (or its checkpoints/model_N.zip) to continue")
     p.add_argument("--out", default=None, help="run folder (default: runs/<env>_<algo>_<seed>)")
     p.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--torch-threads", type=integer(0), default=0,
+                   help="torch CPU threads (default 0: auto, 1 thread - the small MLPs here train fastest on one; "
+                        "benchmarks/results/bench_threads.json)")
     return p
 
 

@@ -21,6 +21,7 @@ from . import kernel as K
 from .faults import BURST_PORTS, parse_faults
 from .observation import ObservationLayout
 from .ranges import positive_range
+from .settings import ArmActionSpace, env_settings
 
 ACTION_MODES = ("direct", "residual", "threshold")
 # randomization factors: name -> dotted parameter they multiply
@@ -33,6 +34,7 @@ RANDOMIZABLE = {
 NOISE_KEYS = ("angle_rad", "pressure_pa")
 DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
+DEFAULT_RENDER_FPS = 50  # frames (one per agent step) per second of video: 20 x slowed at agent_dt = 1 ms
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,8 @@ class RewardWeights:
 class MuscleArmEnv(gym.Env):
     """Base class; see :class:`orv_gym.envs.orv_arm.ORVArmEnv` for the full documentation."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
+    # render_fps: the playback rate of the frames (one per agent step), set per env by the render_fps kwarg
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT_RENDER_FPS}
     valve_type = "orv"
 
     def __init__(
@@ -76,8 +79,12 @@ class MuscleArmEnv(gym.Env):
         solver_substeps: int = SolverParams.substeps,
         solver_tolerance: float = SolverParams.tolerance,
         render_mode: str | None = None,
+        render_fps: float = DEFAULT_RENDER_FPS,
     ) -> None:
         super().__init__()
+        from .._compile_note import note_if_cold
+
+        note_if_cold()
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -113,7 +120,11 @@ class MuscleArmEnv(gym.Env):
             )
         self.control_steps_per_action = int(round(ratio))
         self.agent_dt = self.control_steps_per_action * self.control_dt
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.agent_dt))}
+        if not (isinstance(render_fps, (int, float)) and not isinstance(render_fps, bool)
+                and math.isfinite(render_fps) and render_fps > 0):
+            raise ValueError(f"render_fps must be a finite number > 0 (frames per second of video), got {render_fps!r}")
+        # one frame per agent step, played at render_fps: the video runs render_fps * agent_dt x real time
+        self.metadata = {**self.metadata, "render_fps": render_fps}
 
         # --- task ranges ---------------------------------------------------------
         self.dtheta_range = positive_range("dtheta_deg", dtheta_deg)
@@ -182,7 +193,9 @@ class MuscleArmEnv(gym.Env):
             shape = (self.n_spools,)
         else:
             shape = (1,)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
+        # the action space carries the settings a policy is trained for (saved with every SB3 model)
+        self.action_space = ArmActionSpace(-1.0, 1.0, shape=shape, dtype=np.float32,
+                                           env_settings=env_settings(action_mode, self.agent_dt, controller, kth))
         self.obs_layout = ObservationLayout(self.n_units, self.n_spools, len(self.preview_s))
         obs_lo, obs_hi = self._observation_bounds()
         self._obs_lo, self._obs_hi = obs_lo.astype(np.float64), obs_hi.astype(np.float64)

@@ -15,6 +15,17 @@ Policy specs (:func:`parse_policy`):
   optionally ``vecnormalize.pkl`` / ``best_vecnormalize.pkl``), or a ``.zip``
   model file inside such a folder. It is evaluated on the valve of its
   ``env_id`` only.
+* an RL Zoo run folder (``logs/sac/orv_gym-ORVArm-v0_1``: the model zip
+  ``orv_gym-ORVArm-v0.zip`` and/or ``best_model.zip``, and the folder
+  ``orv_gym-ORVArm-v0/`` with ``config.yml``, ``args.yml`` and, when
+  normalized, ``vecnormalize.pkl``), or a model ``.zip`` in one: its algo and
+  env id come from ``args.yml``, its env kwargs from ``config.yml`` (else the
+  command line's in ``args.yml``), and it is scored exactly like our own runs.
+
+A learned model's action space carries the env settings it was trained with
+(:mod:`orv_gym.envs.settings`); loading it for an env with another
+``action_mode``, ``agent_dt``, ``controller`` or ``kth`` is refused, naming
+the setting.
 """
 
 from __future__ import annotations
@@ -140,9 +151,74 @@ def parse_policy(text: str) -> PolicySpec:
     return _learned_spec(Path(text))
 
 
+def zoo_yaml(path: Path) -> Any:
+    """A YAML file written by the RL Zoo (``yaml.dump`` of OrderedDicts and tuples), read without running code."""
+    import yaml
+
+    class ZooLoader(yaml.SafeLoader):
+        pass
+
+    def ordered_dict(loader, node):
+        args = loader.construct_sequence(node, deep=True)
+        return dict(args[0]) if args else {}
+
+    ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered_dict)
+    ZooLoader.add_constructor("tag:yaml.org,2002:python/tuple",
+                              lambda loader, node: tuple(loader.construct_sequence(node, deep=True)))
+    return yaml.load(path.read_text(), Loader=ZooLoader)  # noqa: S506 - SafeLoader subclass, two data tags only
+
+
+def _zoo_params_folder(folder: Path) -> Path | None:
+    """The RL Zoo's ``<env_name>/`` folder (args.yml + config.yml) inside a Zoo run folder, if it is one."""
+    found = sorted(p.parent for p in folder.glob("*/args.yml") if (p.parent / "config.yml").is_file())
+    return found[0] if found else None
+
+
+def _zoo_spec(path: Path, folder: Path, params: Path, model: Path | None) -> PolicySpec:
+    """A PolicySpec from an RL Zoo run folder (``model`` None: best_model.zip, else ``<env_name>.zip``)."""
+    import yaml
+
+    where = f"policy path {str(path)!r}"
+    try:
+        args = zoo_yaml(params / "args.yml")
+        config = zoo_yaml(params / "config.yml")
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise EvaluationError(f"{where}: cannot read the RL Zoo's {str(params)!r} args.yml/config.yml: "
+                              f"{one_line(exc)}") from None
+    if not isinstance(args, dict) or not isinstance(config, dict):
+        raise EvaluationError(f"{where}: {str(params)!r}: args.yml and config.yml must be mappings")
+    algo, env_id = args.get("algo"), args.get("env")
+    env_kwargs = config.get("env_kwargs") or args.get("env_kwargs") or {}
+    if not isinstance(algo, str) or not isinstance(env_id, str) or not isinstance(env_kwargs, dict):
+        raise EvaluationError(f"{where}: {str(params / 'args.yml')!r} needs algo and env (strings), env_kwargs "
+                              "a mapping")
+    if canonical_env_id(env_id) not in ENV_IDS.values():
+        raise EvaluationError(f"{where}: env {env_id!r} is not one of {sorted(ENV_IDS.values())}")
+    if model is None:
+        names = ["best_model.zip", f"{params.name}.zip"]
+        model = next((folder / n for n in names if (folder / n).is_file()), None)
+        if model is None:
+            raise EvaluationError(f"{where}: RL Zoo run folder holds neither {' nor '.join(names)}")
+        label = folder.resolve().name
+    else:
+        label = f"{folder.resolve().name}/{model.stem}"
+    vecnorm = params / "vecnormalize.pkl"
+    return PolicySpec(
+        label=label, kind="learned", model_path=str(model), algo=algo.lower(), env_id=canonical_env_id(env_id),
+        env_kwargs=dict(env_kwargs), vecnormalize_path=str(vecnorm) if vecnorm.is_file() else None,
+        source=str(model),
+    )
+
+
 def _learned_spec(path: Path) -> PolicySpec:
     if not path.exists():
         raise EvaluationError(f"policy path {str(path)!r} does not exist")
+    run_folder = path if path.is_dir() else path.parent
+    zoo_params = None if (run_folder / "config.json").is_file() else _zoo_params_folder(run_folder)
+    if zoo_params is not None:
+        if not path.is_dir() and path.suffix.lower() != ".zip":
+            raise EvaluationError(f"policy path {str(path)!r}: expected a run folder or a .zip model file")
+        return _zoo_spec(path, run_folder, zoo_params, None if path.is_dir() else path)
     if path.is_dir():
         folder = path
         model = next((folder / n for n in MODEL_FILES if (folder / n).is_file()), None)
@@ -307,7 +383,15 @@ def _load_model(spec: PolicySpec):
 def _learned_actor(spec: PolicySpec, env) -> Actor:
     from stable_baselines3.common.utils import check_for_correct_spaces
 
+    from ..envs.settings import mismatch, settings_of
+
     model = _load_model(spec)
+    differs = mismatch(settings_of(model.action_space), settings_of(env.action_space))
+    if differs:
+        raise EvaluationError(
+            f"policy path {spec.model_path!r}: the model was trained in another env setting than "
+            f"{spec.env_id} with env_kwargs {spec.env_kwargs}: {differs}"
+        )
     try:
         check_for_correct_spaces(env, model.observation_space, model.action_space)
     except ValueError as exc:

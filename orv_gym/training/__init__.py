@@ -19,12 +19,22 @@ model), :mod:`.run` (train, resume, learn).
 
 from ..algorithms import algorithms, is_off_policy
 from .callbacks import AtomicCheckpointCallback, SaveBestModel, make_callbacks, save_model
-from .config import HYPERPARAMS_FILE, RunConfig, TrainingError, algorithm, load_hyperparams, parse_env_kwargs
+from .config import (
+    HYPERPARAMS_DIR,
+    HYPERPARAMS_FILE,
+    RunConfig,
+    TrainingError,
+    algorithm,
+    hyperparams_path,
+    load_hyperparams,
+    parse_env_kwargs,
+)
 from .envs import FixedConditions, build_envs, make_vec_env
 from .run import learn, resolve_config, resume, train
 
 __all__ = [
-    "HYPERPARAMS_FILE", "AtomicCheckpointCallback", "FixedConditions", "RunConfig", "SaveBestModel", "TrainingError",
-    "algorithm", "algorithms", "build_envs", "is_off_policy", "learn", "load_hyperparams", "make_callbacks",
-    "make_vec_env", "parse_env_kwargs", "resolve_config", "resume", "save_model", "train",
+    "HYPERPARAMS_DIR", "HYPERPARAMS_FILE", "AtomicCheckpointCallback", "FixedConditions", "RunConfig",
+    "SaveBestModel", "TrainingError", "algorithm", "algorithms", "build_envs", "hyperparams_path", "is_off_policy",
+    "learn", "load_hyperparams", "make_callbacks", "make_vec_env", "parse_env_kwargs", "resolve_config", "resume",
+    "save_model", "train",
 ]

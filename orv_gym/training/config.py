@@ -16,9 +16,13 @@ from ..algorithms import UnknownAlgorithmError, algorithm_class
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
 from ..tasks import TRAINING_EVAL_CONDITIONS
+from ..text import one_line
 
-# the shipped defaults, package data of orv_gym
-HYPERPARAMS_FILE = Path(str(resources.files("orv_gym") / "hyperparams.yml"))
+# the shipped defaults, package data of orv_gym: one file per algorithm in the RL Zoo's layout (<algo>.yml)
+HYPERPARAMS_DIR = Path(str(resources.files("orv_gym") / "hyperparams"))
+HYPERPARAMS_FILE = HYPERPARAMS_DIR  # the old name: the folder train.py reads <algo>.yml from by default
+# keys of a hyperparameter entry that are not constructor arguments (the Zoo's names)
+RUN_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
 
 
 class TrainingError(ValueError):
@@ -58,28 +62,104 @@ def parse_env_kwargs(text: str | None) -> dict[str, Any]:
     return out
 
 
-def load_hyperparams(path: str | Path | None, env_id: str, algo: str) -> dict[str, Any]:
-    """Hyperparameters for (env id, algo) from a YAML file shaped ``{env_id or "default": {algo: {...}}}``.
+def hyperparams_path(path: str | Path | None, algo: str) -> Path:
+    """The YAML file to read for ``algo``: ``path``, ``path/<algo>.yml`` for a folder, the shipped one for None."""
+    base = Path(path) if path else HYPERPARAMS_DIR
+    if base.is_dir():
+        candidate = base / f"{algo}.yml"
+        if not candidate.is_file():
+            known = sorted(p.stem for p in base.glob("*.yml"))
+            raise TrainingError(f"hyperparameter folder {base} has no {algo}.yml "
+                                f"(it has: {', '.join(known) or 'none'})")
+        return candidate
+    if not base.is_file():
+        raise TrainingError(f"hyperparameter file not found: {base}")
+    return base
 
-    ``path`` None: the shipped defaults (:data:`HYPERPARAMS_FILE`).
+
+def _is_legacy_table(table: dict[str, Any]) -> bool:
+    """orv_gym's first layout, ``{env_id or "default": {algo: {...}}}`` (still read, so saved files keep working)."""
+    from ..algorithms import algorithms
+
+    names = set(algorithms())
+    entries = [v for v in table.values() if isinstance(v, dict) and v]
+    return bool(entries) and all(set(v) <= names for v in entries)
+
+
+def zoo_value(key: str, value: Any, where: str) -> Any:
+    """A Zoo-style string value as data: ``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"`` -> a dict.
+
+    Only literal keyword arguments (and ``nn.X`` / ``th.nn.X`` names, kept as the name ``"X"``) are accepted:
+    nothing is evaluated.
+    """
+    import ast
+
+    if not (isinstance(value, str) and value.strip().startswith("dict(")):
+        return value
+    try:
+        call = ast.parse(value.strip(), mode="eval").body
+    except SyntaxError:
+        raise TrainingError(f"{where}: {key} {value!r} is not a dict(...) expression") from None
+    if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "dict"
+            and not call.args):
+        raise TrainingError(f"{where}: {key} {value!r}: expected dict(name=value, ...)")
+    out: dict[str, Any] = {}
+    for kw in call.keywords:
+        node = kw.value
+        if isinstance(node, ast.Attribute) and kw.arg == "activation_fn":
+            out[str(kw.arg)] = node.attr
+            continue
+        try:
+            out[str(kw.arg)] = ast.literal_eval(node)
+        except ValueError:
+            raise TrainingError(
+                f"{where}: {key} {value!r}: {kw.arg}= must be a literal (or nn.Name for activation_fn)"
+            ) from None
+    return out
+
+
+def load_hyperparams(path: str | Path | None, env_id: str, algo: str) -> dict[str, Any]:
+    """Hyperparameters of ``algo`` on ``env_id``, read the way ``rl_zoo3.train --conf-file`` reads them.
+
+    The file is the RL Zoo's layout, one file per algorithm: ``{env_id or "default": {param: value}}``,
+    the env's keyword arguments under ``env_kwargs``. ``path`` may be that file, a folder holding
+    ``<algo>.yml`` or None (the shipped defaults, :data:`HYPERPARAMS_DIR`). orv_gym's first layout
+    (``{env_id or "default": {algo: {...}}}``) is still read.
     """
     import yaml
 
-    path = Path(path) if path else HYPERPARAMS_FILE
-    if not path.is_file():
-        raise TrainingError(f"hyperparameter file not found: {path}")
+    file = hyperparams_path(path, algo)
     try:
-        table = yaml.safe_load(path.read_text()) or {}
+        table = yaml.safe_load(file.read_text()) or {}
     except yaml.YAMLError as exc:
-        raise TrainingError(f"hyperparameter file {path} is not valid YAML: {exc}") from None
+        raise TrainingError(f"hyperparameter file {file} is not valid YAML: {one_line(str(exc))}") from None
     if not isinstance(table, dict):
-        raise TrainingError(f"hyperparameter file {path} must map env ids to algorithms")
-    entry = (table.get(env_id) or {}).get(algo)
-    if entry is None:
-        entry = (table.get("default") or {}).get(algo)
-    if entry is None:
-        raise TrainingError(f"{path} has no hyperparameters for algo {algo!r} under {env_id!r} or 'default'")
-    return dict(entry)
+        raise TrainingError(f"hyperparameter file {file} must map env ids (or 'default') to hyperparameters")
+    if _is_legacy_table(table):
+        entry = (table.get(env_id) or {}).get(algo)
+        if entry is None:
+            entry = (table.get("default") or {}).get(algo)
+        if entry is None:
+            raise TrainingError(f"{file} has no hyperparameters for algo {algo!r} under {env_id!r} or 'default'")
+    else:
+        entry = table.get(env_id, table.get("default"))
+        if entry is None:
+            raise TrainingError(f"{file} has no hyperparameters under {env_id!r} or 'default' (keys: {sorted(table)})")
+    if not isinstance(entry, dict):
+        raise TrainingError(f"{file}: the entry for {env_id!r} must map hyperparameter names to values")
+    where = str(file)
+    out = {key: zoo_value(key, value, where) for key, value in entry.items()}
+    env_kwargs = out.get("env_kwargs")
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise TrainingError(f"{file}: env_kwargs must be a mapping of env keyword arguments, got {env_kwargs!r}")
+    normalize = out.get("normalize")
+    if normalize and not _is_legacy_table(table):
+        # the Zoo's reading: true = VecNormalize's defaults (observations and rewards), the algorithm's gamma
+        normalize = {"norm_obs": True, "norm_reward": True} if normalize is True else dict(normalize)
+        if "gamma" in out:
+            normalize["gamma"] = out["gamma"]
+        out["normalize"] = normalize
+    return out
 
 
 def check_algo_kwargs(cls: type, kwargs: dict[str, Any]) -> None:
@@ -92,9 +172,24 @@ def check_algo_kwargs(cls: type, kwargs: dict[str, Any]) -> None:
         )
 
 
+def _linear_schedule(start: float):
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * start
+
+    return schedule
+
+
 def constructor_kwargs(algo_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The algorithm's constructor arguments from the YAML's: ``policy_kwargs.activation_fn`` named -> torch class."""
+    """The algorithm's constructor arguments from the YAML's: ``policy_kwargs.activation_fn`` named -> torch class,
+    the Zoo's ``lin_<value>`` schedules (learning_rate, clip_range) -> linear schedules."""
     kwargs = dict(algo_kwargs)
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        value = kwargs.get(key)
+        if isinstance(value, str) and value.startswith("lin_"):
+            try:
+                kwargs[key] = _linear_schedule(float(value[4:]))
+            except ValueError:
+                raise TrainingError(f"{key} {value!r}: expected lin_<number>") from None
     policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
     if isinstance(policy_kwargs.get("activation_fn"), str):
         import torch.nn as nn

@@ -16,13 +16,13 @@ from ..algorithms import is_off_policy
 from ..atomic_files import atomic_save, atomic_write_text
 from .callbacks import LATEST_FILE, make_callbacks, save_model
 from .config import (
-    HYPERPARAMS_FILE,
     RunConfig,
     TrainingError,
     algorithm,
     check_algo_kwargs,
     constructor_kwargs,
     default_eval_conditions,
+    hyperparams_path,
     library_versions,
     load_hyperparams,
     parse_env_kwargs,
@@ -35,7 +35,7 @@ def resolve_config(args: Namespace) -> tuple[type, RunConfig]:
     """(algorithm class, run configuration) from the command line and the hyperparameter file."""
     cls = algorithm(args.algo)
     hp = load_hyperparams(args.hyperparams, args.env, args.algo.lower())
-    env_kwargs = {**hp.pop("env_kwargs", {}), **parse_env_kwargs(args.env_kwargs)}
+    env_kwargs = {**(hp.pop("env_kwargs", None) or {}), **parse_env_kwargs(args.env_kwargs)}
     timesteps = int(args.timesteps if args.timesteps is not None else hp.pop("n_timesteps", 100000))
     hp.pop("n_timesteps", None)
     n_envs = int(args.n_envs if args.n_envs is not None else hp.pop("n_envs", 1))
@@ -53,15 +53,28 @@ def resolve_config(args: Namespace) -> tuple[type, RunConfig]:
         env_id=args.env, algo=args.algo.lower(), timesteps=timesteps, seed=args.seed, n_envs=n_envs,
         vec_env=args.vec_env, env_kwargs=env_kwargs, algo_kwargs=hp, policy=policy, normalize=normalize,
         eval_freq=args.eval_freq, eval_conditions=default_eval_conditions(), save_freq=args.save_freq,
-        device=args.device, out=str(out), hyperparams_file=str(args.hyperparams or HYPERPARAMS_FILE),
+        device=args.device, out=str(out), hyperparams_file=str(hyperparams_path(args.hyperparams, args.algo.lower())),
         versions=library_versions(), started=wall_clock(),
     )
     return cls, config
 
 
+AUTO_TORCH_THREADS = 1  # the small MLPs here: one thread is fastest (benchmarks/results/bench_threads.json)
+
+
+def set_torch_threads(requested: int | None) -> int:
+    """Set torch's intra-op threads: ``requested`` (> 0) or, for 0 / None, :data:`AUTO_TORCH_THREADS`."""
+    import torch
+
+    threads = int(requested) if requested else AUTO_TORCH_THREADS
+    torch.set_num_threads(threads)
+    return threads
+
+
 def train(args: Namespace) -> int:
     """A new run into ``args.out``: config.json first, then logs, checkpoints and the models."""
     cls, config = resolve_config(args)
+    set_torch_threads(getattr(args, "torch_threads", 0))
     env, eval_env = build_envs(config)
     from stable_baselines3.common.utils import set_random_seed
 
@@ -108,6 +121,7 @@ def resume(args: Namespace) -> int:
         config.timesteps = int(args.timesteps)
     latest = json.loads(latest_file.read_text())
     cls = algorithm(config.algo)
+    set_torch_threads(getattr(args, "torch_threads", 0))
     env, eval_env = build_envs(config)
     if config.normalize and "vecnormalize" in latest:
         env = VecNormalize.load(str(folder / "checkpoints" / latest["vecnormalize"]), env.venv)

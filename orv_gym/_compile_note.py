@@ -1,0 +1,41 @@
+"""A one-line note on stderr when the compiled model is about to be built from an empty (or stale) numba cache.
+
+The first env of a process with a cold cache spends 10-20 s in numba's
+compiler before its first step (``benchmarks/bench_coldstart.py``); without a
+word a user takes that for a hang. :func:`note_if_cold` prints the note once
+per process, only when the step kernel has no usable cache entry, and never
+fails (any surprise from numba's cache internals means: no note).
+"""
+
+from __future__ import annotations
+
+import sys
+
+NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 15-20 s; "
+        "cached for later runs) ...")
+_state = {"done": False}
+
+
+def cache_is_cold() -> bool:
+    """True when the env step kernel has no cache index matching its source (numba will compile it)."""
+    try:
+        from .envs import kernel
+
+        dispatcher = kernel.env_step
+        if dispatcher.signatures:  # already compiled in this process
+            return False
+        cache_file = dispatcher._cache._cache_file  # numba's IndexDataCacheFile
+        return not cache_file._load_index()  # {} when missing or when the source changed since
+    except Exception:  # noqa: BLE001 - numba internals moved: say nothing rather than fail
+        return False
+
+
+def note_if_cold(stream=None) -> bool:
+    """Print :data:`NOTE` (once per process) if the cache is cold; True when printed."""
+    if _state["done"]:
+        return False
+    _state["done"] = True
+    if not cache_is_cold():
+        return False
+    print(NOTE, file=stream or sys.stderr, flush=True)
+    return True
