@@ -116,7 +116,22 @@ COMMON = """
       (`{"flow_factor": f, "hysteresis_factor": f}`). Values or (low, high) ranges drawn
       per episode from `np_random`; all off by default. See `orv_gym/envs/faults.py`.
     * `solver_substeps` (4), `solver_tolerance` (1.0): the fast solver (docs/model.md).
-    * `render_mode` (None | "rgb_array" | "human"); `metadata["render_fps"]` = 1 / agent_dt.
+    * `render_mode` (None | "rgb_array" | "human"), `render_fps` (50): one frame per agent step,
+      played at `metadata["render_fps"] = render_fps` (what `RecordVideo` writes), so a video runs
+      at `render_fps * agent_dt` x real time: 0.05 x at the default 1 ms (a 0.5 s episode is 10 s
+      of video), 0.25 x at 5 ms; `render_fps=1/agent_dt` is real time. A frame costs about 4-7 ms
+      (`benchmarks/bench_render.py`).
+
+    ## Vectorized
+
+    * `gym.make_vec(id, num_envs=N, **kwargs)` (vectorization mode `"vector_entry_point"`, the
+      default): the batched `orv_gym.envs.vector` env, every arm in one compiled call. It takes
+      the env keyword arguments above and `autoreset_mode=` ("NextStep" default, "SameStep") and
+      `max_episode_steps=` as plain keyword arguments; Gymnasium refuses `vector_kwargs` and
+      `wrappers` for it.
+    * `gym.make_vec(id, num_envs=N, vectorization_mode="sync", vector_kwargs={"autoreset_mode":
+      ...}, wrappers=[...], **kwargs)` (or `"async"`): Gymnasium's `SyncVectorEnv` /
+      `AsyncVectorEnv` of `gym.make(id, **kwargs)` envs, each wrapped by `wrappers`.
 
     ## Info
 

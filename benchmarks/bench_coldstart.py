@@ -1,0 +1,87 @@
+"""What the first use of the envs costs with an empty numba cache, and where that time goes.
+
+    python benchmarks/bench_coldstart.py      # -> benchmarks/results/bench_coldstart.json
+
+Runs a fresh Python process twice on one new, empty ``NUMBA_CACHE_DIR`` (the
+shared cache in ``__pycache__`` is neither read nor touched): first cold (numba
+compiles everything and writes the cache), then warm (it loads the cache).
+Each process times ``import orv_gym``, ``gym.make`` of ORVArm-v0 in residual
+mode, the first ``reset`` and the first ``step``, and records numba's
+compile events (``numba.core.event``, "numba:compile") to list the
+functions compiled and the seconds spent in each top-level compilation
+(nested compilations are inside their caller's time).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import REPO, machine_info, source_fingerprint, write_json
+
+CHILD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+from numba.core import event
+compiles, stack = [], []
+class Listener(event.Listener):
+    def on_start(self, ev):
+        stack.append((ev.data["dispatcher"].py_func.__qualname__, ev.data["dispatcher"].py_func.__module__,
+                      time.perf_counter()))
+    def on_end(self, ev):
+        name, module, start = stack.pop()
+        compiles.append({"function": f"{module}.{name}", "s": round(time.perf_counter() - start, 3),
+                         "depth": len(stack)})
+event.register("numba:compile", Listener())
+import gymnasium as gym
+import orv_gym
+t_import = time.perf_counter()
+env = gym.make("orv_gym/ORVArm-v0", action_mode="residual", agent_dt=0.005)
+t_make = time.perf_counter()
+env.reset(seed=0)
+t_reset = time.perf_counter()
+env.step(env.action_space.sample())
+t_step = time.perf_counter()
+print(json.dumps({"import_s": t_import - t0, "make_s": t_make - t_import, "reset_s": t_reset - t_make,
+                  "first_step_s": t_step - t_reset, "total_s": t_step - t0, "compiles": compiles}))
+"""
+
+
+def run(cache: str) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", CHILD], cwd=REPO, env=env, capture_output=True, text=True,
+                          check=True)
+    row = json.loads(proc.stdout.strip().splitlines()[-1])
+    row = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}
+    row["process_wall_s"] = round(time.perf_counter() - t0, 2)
+    row["note_printed"] = "compiling the simulation with numba" in proc.stderr
+    top = [c for c in row["compiles"] if c["depth"] == 0]
+    row["top_level_compiles"] = sorted(top, key=lambda c: -c["s"])
+    row["n_compiled_functions"] = len(row.pop("compiles"))
+    row["compile_s_top_level_sum"] = round(sum(c["s"] for c in top), 2)
+    return row
+
+
+def main() -> None:
+    out = REPO / "benchmarks" / "results" / "bench_coldstart.json"
+    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+        cold = run(cache)
+        warm = run(cache)
+    data = {"machine": machine_info(source=source_fingerprint()), "cold": cold, "warm": warm,
+            "load_average_end": list(os.getloadavg())}
+    for name, row in (("cold", cold), ("warm", warm)):
+        print(name, {k: v for k, v in row.items() if k != "top_level_compiles"})
+    for c in cold["top_level_compiles"][:10]:
+        print(f"  {c['s']:7.2f} s  {c['function']}")
+    write_json(Path(out), data)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
