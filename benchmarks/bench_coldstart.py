@@ -10,6 +10,12 @@ mode, the first ``reset`` and the first ``step``, and records numba's
 compile events (``numba.core.event``, "numba:compile") to list the
 functions compiled and the seconds spent in each top-level compilation
 (nested compilations are inside their caller's time).
+
+Then, each on its own empty cache, two ``SubprocVecEnv`` workers (SB3's
+default start method) reset and stepped once: as SB3's ``make_vec_env``
+builds them (every worker compiles at the same time), and as
+``orv_gym.training.make_vec_env`` does (one env warmed up in the parent,
+the workers load the cache).
 """
 
 from __future__ import annotations
@@ -52,6 +58,34 @@ print(json.dumps({"import_s": t_import - t0, "make_s": t_make - t_import, "reset
 """
 
 
+POOL = r"""
+import json, sys, time
+import numpy as np
+t0 = time.perf_counter()
+import orv_gym
+kwargs = {"action_mode": "residual", "agent_dt": 0.005}
+if sys.argv[1] == "sb3":
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+    venv = make_vec_env("orv_gym/ORVArm-v0", n_envs=2, seed=0, env_kwargs=kwargs, vec_env_cls=SubprocVecEnv)
+else:
+    from orv_gym.training import make_vec_env
+    venv = make_vec_env("orv_gym/ORVArm-v0", 2, 0, kwargs, "subproc")
+venv.reset()
+venv.step(np.zeros((2, 1), dtype=np.float32))
+venv.close()
+print(json.dumps({"total_s": round(time.perf_counter() - t0, 2)}))
+"""
+
+
+def pool(how: str) -> dict:
+    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
+        proc = subprocess.run([sys.executable, "-c", POOL, how], cwd=REPO, env=env, capture_output=True,
+                              text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def run(cache: str) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
     t0 = time.perf_counter()
@@ -73,8 +107,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
         cold = run(cache)
         warm = run(cache)
+    pools = {"sb3_make_vec_env_2_workers_cold": pool("sb3"), "orv_gym_make_vec_env_2_workers_cold": pool("orv_gym")}
     data = {"machine": machine_info(source=source_fingerprint()), "cold": cold, "warm": warm,
-            "load_average_end": list(os.getloadavg())}
+            "subproc_pools": pools, "load_average_end": list(os.getloadavg())}
+    print(pools)
     for name, row in (("cold", cold), ("warm", warm)):
         print(name, {k: v for k, v in row.items() if k != "top_level_compiles"})
     for c in cold["top_level_compiles"][:10]:

@@ -28,6 +28,20 @@ class FixedConditions(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+def warm_up(env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """Make, reset and step one env here: a bad kwarg fails in this process, and numba compiles (and caches)
+    the step once, before any SubprocVecEnv worker starts, instead of in every worker at the same time
+    (benchmarks/results/bench_coldstart.json)."""
+    import numpy as np
+
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        env.reset(seed=0)
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    finally:
+        env.close()
+
+
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], vec_env: str,
                  conditions: list[dict[str, float]] | None = None):
     """``n_envs`` envs of ``env_id`` in one SB3 VecEnv (``vec_env``: dummy, subproc or batched)."""
@@ -39,7 +53,7 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]
     if vec_env not in VEC_ENVS:
         raise TrainingError(f"--vec-env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
     try:
-        gym.make(env_id, **env_kwargs).close()  # fail here, with the env's own message, not in a subprocess
+        warm_up(env_id, env_kwargs)  # fail here, with the env's own message, not in a subprocess
     except (TypeError, ValueError) as exc:
         raise TrainingError(f"cannot make {env_id} with env kwargs {env_kwargs}: {exc}") from None
     if vec_env == "batched" and not conditions:
