@@ -119,7 +119,7 @@ COMMON = """
     * `render_mode` (None | "rgb_array" | "human"), `render_fps` (50): one frame per agent step,
       played at `metadata["render_fps"] = render_fps` (what `RecordVideo` writes), so a video runs
       at `render_fps * agent_dt` x real time: 0.05 x at the default 1 ms (a 0.5 s episode is 10 s
-      of video), 0.25 x at 5 ms; `render_fps=1/agent_dt` is real time. A frame costs about 4-7 ms
+      of video), 0.25 x at 5 ms; `render_fps=1/agent_dt` is real time. A frame costs about 4-7.5 ms
       (`benchmarks/bench_render.py`).
 
     ## Vectorized
