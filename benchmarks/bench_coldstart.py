@@ -61,27 +61,34 @@ print(json.dumps({"import_s": t_import - t0, "make_s": t_make - t_import, "reset
 POOL = r"""
 import json, sys, time
 import numpy as np
-t0 = time.perf_counter()
-import orv_gym
-kwargs = {"action_mode": "residual", "agent_dt": 0.005}
-if sys.argv[1] == "sb3":
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import SubprocVecEnv
-    venv = make_vec_env("orv_gym/ORVArm-v0", n_envs=2, seed=0, env_kwargs=kwargs, vec_env_cls=SubprocVecEnv)
-else:
-    from orv_gym.training import make_vec_env
-    venv = make_vec_env("orv_gym/ORVArm-v0", 2, 0, kwargs, "subproc")
-venv.reset()
-venv.step(np.zeros((2, 1), dtype=np.float32))
-venv.close()
-print(json.dumps({"total_s": round(time.perf_counter() - t0, 2)}))
+import orv_gym  # in the workers too: the forkserver preloads this file as __mp_main__
+
+def main():
+    t0 = time.perf_counter()
+    kwargs = {"action_mode": "residual", "agent_dt": 0.005}
+    if sys.argv[1] == "sb3":
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+        venv = make_vec_env("orv_gym/ORVArm-v0", n_envs=2, seed=0, env_kwargs=kwargs, vec_env_cls=SubprocVecEnv)
+    else:
+        from orv_gym.training import make_vec_env
+        venv = make_vec_env("orv_gym/ORVArm-v0", 2, 0, kwargs, "subproc")
+    venv.reset()
+    venv.step(np.zeros((2, 1), dtype=np.float32))
+    venv.close()
+    print(json.dumps({"total_s": round(time.perf_counter() - t0, 2)}))
+
+if __name__ == "__main__":
+    main()
 """
 
 
 def pool(how: str) -> dict:
     with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+        script = Path(cache) / "pool_child.py"
+        script.write_text(POOL)
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
-        proc = subprocess.run([sys.executable, "-c", POOL, how], cwd=REPO, env=env, capture_output=True,
+        proc = subprocess.run([sys.executable, str(script), how], cwd=REPO, env=env, capture_output=True,
                               text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

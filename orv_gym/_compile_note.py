@@ -1,6 +1,6 @@
 """A one-line note on stderr when the compiled model is about to be built from an empty (or stale) numba cache.
 
-The first env of a process with a cold cache spends 10-20 s in numba's
+The first env of a process with a cold cache spends about 27 s in numba's
 compiler before its first step (``benchmarks/bench_coldstart.py``); without a
 word a user takes that for a hang. :func:`note_if_cold` prints the note once
 per process, only when the step kernel has no usable cache entry, and never
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sys
 
-NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 15-20 s; "
-        "cached for later runs) ...")
+NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 30 s on a "
+        "busy 2-core machine; cached for later runs) ...")
 _state = {"done": False}
 
 
