@@ -85,4 +85,4 @@ def test_every_readme_command_runs_in_order_on_a_fresh_clone(tmp_path):
     assert (clone / "results" / "reproduction.md").is_file()  # --study paper writes to --out ...
     assert not subprocess.run(["git", "status", "--porcelain", "docs"], cwd=clone, capture_output=True,
                               text=True).stdout.strip()  # ... and leaves the tracked docs alone
-    assert len(ran) >= 15
+    assert len(ran) >= 14 and any("rl_zoo3.enjoy" in c for c in ran)
