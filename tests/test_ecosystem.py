@@ -143,6 +143,7 @@ def test_the_action_space_carries_the_settings_and_compares_by_them():
     assert settings_of(gym.make(ORV).action_space) == {"action_mode": "direct", "agent_dt": 0.001}
     direct = gym.make(ORV, agent_dt=0.005).action_space
     assert residual.shape == direct.shape and residual != direct
+    assert residual == gym.make(ORV, action_mode="residual", agent_dt=0.005).action_space  # kth, law: not compared
     assert pickle.loads(pickle.dumps(residual)) == residual
     plain = gym.spaces.Box(-1.0, 1.0, residual.shape, np.float32)  # a model saved before: compared as a Box
     assert plain == residual and residual == plain
@@ -157,10 +158,16 @@ def test_sb3_load_into_an_env_with_other_settings_is_refused(tmp_path):
     env = gym.make(ORV, **RESIDUAL_5MS)
     SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, buffer_size=10, device="cpu").save(tmp_path / "m.zip")
     SAC.load(tmp_path / "m.zip", env=gym.make(ORV, **RESIDUAL_5MS), device="cpu")
-    for other in ({"action_mode": "direct", "agent_dt": 0.005}, {**RESIDUAL_5MS, "agent_dt": 0.001},
-                  {**RESIDUAL_5MS, "kth": 0.8}, {**RESIDUAL_5MS, "controller": "study"}):
+    for other in ({"action_mode": "direct", "agent_dt": 0.005}, {**RESIDUAL_5MS, "agent_dt": 0.001}):
         with pytest.raises(ValueError, match="Action spaces do not match"):
             SAC.load(tmp_path / "m.zip", env=gym.make(ORV, **other), device="cpu")
+    # the baseline's kth / law are carried (checked by orv_gym's loaders) but let vector envs mix baselines
+    SAC.load(tmp_path / "m.zip", env=gym.make(ORV, **RESIDUAL_5MS, kth=0.8), device="cpu")
+    venv = gym.vector.SyncVectorEnv([lambda: gym.make(ORV, action_mode="residual"),
+                                     lambda: gym.make(ORV, action_mode="residual", kth=0.8, controller="study")])
+    venv.close()
+    with pytest.raises(RuntimeError, match="action space"):
+        gym.vector.SyncVectorEnv([lambda: gym.make(ORV, action_mode="residual"), lambda: gym.make(ORV)])
 
 
 def test_evaluate_refuses_a_run_whose_model_does_not_match_its_config(tmp_path):
@@ -170,13 +177,16 @@ def test_evaluate_refuses_a_run_whose_model_does_not_match_its_config(tmp_path):
     run.mkdir()
     env = gym.make(ORV, **RESIDUAL_5MS)
     SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, buffer_size=10, device="cpu").save(run / "model.zip")
-    (run / "config.json").write_text(json.dumps({"algo": "sac", "env_id": ORV, "env_kwargs": {"agent_dt": 0.005}}))
     from orv_gym.evaluation.conditions import Condition
 
-    with pytest.raises(EvaluationError) as info:
-        check_policy(parse_policy(str(run)), ["orv"], [Condition(20.0, 2.2, 0.5)])
-    message = str(info.value)
-    assert "\n" not in message and "action_mode 'residual' (trained) != 'direct' (env)" in message
+    for env_kwargs, bad in (({"agent_dt": 0.005}, "action_mode 'residual' (trained) != 'direct' (env)"),
+                            ({**RESIDUAL_5MS, "kth": 0.8}, "kth 1.0 (trained) != 0.8 (env)"),
+                            ({**RESIDUAL_5MS, "controller": "study"}, "controller 'corrected' (trained) != 'study'")):
+        (run / "config.json").write_text(json.dumps({"algo": "sac", "env_id": ORV, "env_kwargs": env_kwargs}))
+        with pytest.raises(EvaluationError) as info:
+            check_policy(parse_policy(str(run)), ["orv"], [Condition(20.0, 2.2, 0.5)])
+        message = str(info.value)
+        assert "\n" not in message and bad in message
 
 
 def test_baseline_policy_refuses_an_env_it_was_not_built_for():

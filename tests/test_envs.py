@@ -178,10 +178,12 @@ def test_rgb_array_frames(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("agent_dt, fps", [(None, 1000), (0.002, 500), (0.005, 200)])
-def test_render_fps_is_agent_rate(agent_dt, fps):
-    env = make(ORV, agent_dt=agent_dt) if agent_dt else make(ORV)
-    assert env.metadata["render_fps"] == fps == round(1.0 / env.unwrapped.agent_dt)
+@pytest.mark.parametrize("kwargs, fps", [({}, 50), ({"agent_dt": 0.002}, 50),
+                                         ({"agent_dt": 0.005, "render_fps": 200}, 200)])
+def test_render_fps_is_the_playback_rate_kwarg(kwargs, fps):
+    # issue 11: one frame per agent step, played at render_fps (default 50: a watchable, slowed video)
+    env = make(ORV, **kwargs)
+    assert env.metadata["render_fps"] == fps
     assert env.unwrapped.metadata["render_fps"] == fps
     env.close()
 
@@ -602,7 +604,9 @@ def _factory(env_id, **kwargs):
 
 
 def test_gymnasium_async_vector_env():
-    fns = [functools.partial(_factory, ORV, action_mode="residual"), functools.partial(_factory, ORV)]
+    # two baselines (k_th) under one residual policy; mixing action modes is refused (the spaces differ, issue 11)
+    fns = [functools.partial(_factory, ORV, action_mode="residual"),
+           functools.partial(_factory, ORV, action_mode="residual", kth=0.8)]
     envs = gym.vector.AsyncVectorEnv(fns)
     try:
         obs, info = envs.reset(seed=0)

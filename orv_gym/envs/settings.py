@@ -7,10 +7,14 @@ action space is therefore an :class:`ArmActionSpace`, a Gymnasium ``Box`` that
 also carries :data:`SETTING_KEYS` of the env that made it (``action_mode``,
 ``agent_dt`` and, under the residual and threshold modes, the baseline's
 ``controller`` law and ``kth``). SB3 pickles the action space into every saved
-model, and two ``ArmActionSpace`` compare equal only when their settings
-agree, so ``SAC.load(path, env=env)`` (and with it ``rl_zoo3.enjoy`` /
-``rl_zoo3.record_video``) refuses an env with other settings, and orv_gym's
-own loaders say which setting differs (:func:`mismatch`). A plain ``Box``
+model. Two ``ArmActionSpace`` compare equal only when their
+:data:`EQUALITY_KEYS` (``action_mode``, ``agent_dt``: what an action means
+and how long it is held) agree, so ``SAC.load(path, env=env)`` (and with it
+``rl_zoo3.record_video``) refuses an env in another mode or at another agent
+period. The baseline's law and ``kth`` stay out of the equality, so that a
+vector env may mix arms with different baselines (Gymnasium's vector envs
+require equal spaces); orv_gym's own loaders and ``BaselinePolicy`` check
+all four and say which setting differs (:func:`mismatch`). A plain ``Box``
 (a model saved before this class existed) compares like a ``Box``.
 """
 
@@ -23,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 SETTING_KEYS = ("action_mode", "agent_dt", "controller", "kth")
+EQUALITY_KEYS = ("action_mode", "agent_dt")  # the settings space equality (and so SB3's load check) compares
 BASELINE_MODES = ("residual", "threshold")  # the modes whose actions act on top of the baseline
 
 
@@ -41,12 +46,13 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def mismatch(trained: dict[str, Any] | None, env: dict[str, Any] | None) -> str | None:
+def mismatch(trained: dict[str, Any] | None, env: dict[str, Any] | None,
+             keys: tuple[str, ...] = SETTING_KEYS) -> str | None:
     """``None`` when the settings agree (or either side carries none), else ``"agent_dt 0.005 (trained) != 0.001"``."""
     if not trained or not env:
         return None
     bad = [f"{key} {trained.get(key)!r} (trained) != {env.get(key)!r} (env)"
-           for key in SETTING_KEYS if (key in trained or key in env) and not _same(trained.get(key), env.get(key))]
+           for key in keys if (key in trained or key in env) and not _same(trained.get(key), env.get(key))]
     return "; ".join(bad) or None
 
 
@@ -67,7 +73,7 @@ class ArmActionSpace(spaces.Box):
         if not super().__eq__(other):
             return False
         if isinstance(other, ArmActionSpace):
-            return mismatch(self.env_settings, other.env_settings) is None
+            return mismatch(self.env_settings, other.env_settings, EQUALITY_KEYS) is None
         return True
 
     __hash__ = None  # type: ignore[assignment]  # like Box: mutable, compared by value
