@@ -10,6 +10,7 @@ fails (any surprise from numba's cache internals means: no note).
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 30 s on a "
         "busy 2-core machine; cached for later runs) ...")
@@ -21,7 +22,7 @@ def cache_is_cold() -> bool:
     try:
         from .envs import kernel
 
-        dispatcher = kernel.env_step
+        dispatcher: Any = kernel.env_step  # numba's Dispatcher; its cache attributes are not typed
         if dispatcher.signatures:  # already compiled in this process
             return False
         cache_file = dispatcher._cache._cache_file  # numba's IndexDataCacheFile
