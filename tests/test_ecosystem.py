@@ -359,3 +359,23 @@ def test_study_output_goes_to_out_unless_update_docs(tmp_path, monkeypatch):
     assert evaluate.main(args + ["--update-docs"]) == 0 and seen["folder"] == Path("docs")
     with pytest.raises(SystemExit):
         evaluate.main(["--update-docs", "--out", "o"])
+
+
+def test_record_video_writes_a_video_at_render_fps(tmp_path):
+    pytest.importorskip("moviepy")  # installed with the test extra (rl_zoo3 -> moviepy)
+    from moviepy import VideoFileClip
+
+    env = gym.wrappers.RecordVideo(gym.make(ORV, agent_dt=0.005, render_mode="rgb_array"), str(tmp_path),
+                                   episode_trigger=lambda episode: True, disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        done = terminated or truncated
+    env.close()
+    (video,) = tmp_path.glob("*.mp4")
+    clip = VideoFileClip(str(video))
+    try:
+        assert clip.fps == 50 and clip.duration == pytest.approx(101 / 50, abs=0.05)  # 0.5 s at 0.25 x real time
+    finally:
+        clip.close()
