@@ -330,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="algorithm target: training steps per trial (default 20000)")
     p.add_argument("--report-every", type=int, default=None,
                    help="algorithm target: steps between reports (default timesteps/4)")
-    p.add_argument("--hyperparams", default=None, help="base hyperparameter YAML (default agents/hyperparams.yml)")
+    p.add_argument("--hyperparams", default=None, help="base hyperparameters (default: the shipped orv_gym/hyperparams/<algo>.yml)")
     p.add_argument("--train-algo", default=None,
                    help="baseline target: the algorithm entry best_hyperparams.yml gets (default sac)")
     p.add_argument("--seed", type=int, default=None, help="Optuna sampler seed and training seed (default 0)")
@@ -528,13 +528,17 @@ def best_trial(trials: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def best_entry(s: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
-    """The hyperparameters file train.py --hyperparams takes: {env_id: {algo: entry}}."""
+    """The best configuration in the RL Zoo's layout, {env_id: entry} for one algorithm.
+
+    ``train.py --algo ALGO --hyperparams best_hyperparams.yml`` and
+    ``rl_zoo3.train --algo ALGO --conf-file best_hyperparams.yml`` both take it as it is.
+    """
     entry = dict(s["base_hp"])
     if s["target"] == "baseline":
         entry["env_kwargs"] = {**(entry.get("env_kwargs") or {}), "kth": float(params["kth"])}
     else:
         entry.update(params)
-    return {s["env"]: {s["algo"]: entry}}
+    return {s["env"]: entry}
 
 
 def _plain(value):
