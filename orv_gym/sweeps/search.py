@@ -21,8 +21,8 @@ with the lowest objective among the trials that ran to the end.
 Written into ``OUT/NAME/`` (Tune's experiment folder, which also holds the
 search state, so ``--resume`` continues an interrupted search): Tune's
 files, ``trials.json`` (every trial: parameters, last report, status),
-``best.json`` and ``best_hyperparams.yml`` - an entry
-``{env_id: {algo: {...}}}`` that ``train.py --hyperparams`` takes as it is
+``best.json`` and ``best_hyperparams.yml`` - an entry in the RL Zoo's
+layout, ``{env_id: {...}}``, that ``train.py --hyperparams`` takes as it is
 (for a k_th search: the training defaults of ``--train-algo`` with the
 best ``kth`` in their ``env_kwargs``).
 """
@@ -330,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="algorithm target: training steps per trial (default 20000)")
     p.add_argument("--report-every", type=int, default=None,
                    help="algorithm target: steps between reports (default timesteps/4)")
-    p.add_argument("--hyperparams", default=None, help="base hyperparameters (default: the shipped orv_gym/hyperparams/<algo>.yml)")
+    p.add_argument("--hyperparams", default=None,
+                   help="base hyperparameters (default: the shipped orv_gym/hyperparams/<algo>.yml)")
     p.add_argument("--train-algo", default=None,
                    help="baseline target: the algorithm entry best_hyperparams.yml gets (default sac)")
     p.add_argument("--seed", type=int, default=None, help="Optuna sampler seed and training seed (default 0)")
