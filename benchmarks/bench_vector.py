@@ -1,5 +1,8 @@
 """Throughput of the batched vector env (env-steps/s) and of SB3 training on it.
 
+(Over 600 lines on purpose: one script, read top to bottom, so that every
+number of bench_vector.json comes from one run of one file.)
+
 Read top to bottom; every number in the output JSON is produced by one of the
 numbered sections below.
 

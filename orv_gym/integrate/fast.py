@@ -1,5 +1,10 @@
 """Fast path: compiled two-stage Rosenbrock (ROS2) substeps over a control period.
 
+(Over 600 lines on purpose: every compiled piece of the fast path lives in
+this one module, so that numba compiles and caches it as one unit and the
+caller in ``envs/kernel.py`` imports a single place; the two integrator
+loops share their stage and update helpers.)
+
 ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999), gamma = 1 + 1/sqrt(2)::
 
     W = I - gamma h J
