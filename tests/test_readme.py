@@ -20,6 +20,7 @@ TINY = [
     ("--timesteps 150000", "--timesteps 300"),
     ("--timesteps 160000", "--timesteps 400"),
     (" -n 2000 --eval-freq 1000 --eval-episodes 2", " -n 300 --eval-freq 150 --eval-episodes 1"),
+    ("--timesteps 20000 --trials 16", "--timesteps 200 --trials 2"),
 ]
 
 
