@@ -241,8 +241,9 @@ def _trial_results(exp: Path) -> dict[str, dict]:
 
 def test_kth_search_best_is_the_best_of_the_trials(ray_local, tmp_path):
     out = tmp_path / "search"
+    # with the progress display on: Tune pickles its callbacks into the state a --resume reads
     assert search.main(["--target", "baseline", "--valve", "mvs", "--param", "kth=0.5:1.0", "--trials", "4",
-                        "--out", str(out), "--name", "kth", "--no-progress"]) == 0
+                        "--out", str(out), "--name", "kth"]) == 0
     exp = out / "kth"
     trials = _trial_results(exp)
     assert len(trials) == 4
@@ -257,7 +258,7 @@ def test_kth_search_best_is_the_best_of_the_trials(ray_local, tmp_path):
     training.config.check_algo_kwargs(training.algorithm("sac"), {k: v for k, v in hp.items()
                                              if k not in ("env_kwargs", "n_timesteps", "n_envs", "policy")})
     # the experiment folder resumes (nothing left to run: same best)
-    assert search.main(["--out", str(out), "--name", "kth", "--resume", "--no-progress"]) == 0
+    assert search.main(["--out", str(out), "--name", "kth", "--resume"]) == 0
     assert json.loads((exp / "best.json").read_text())["best"]["params"] == best["params"]
 
 

@@ -274,9 +274,24 @@ def _progress_callback(total: int, max_iterations: int, enabled: bool):
 
     class Progress(tune.Callback):
         def __init__(self) -> None:
-            self.bar = tqdm(total=total, unit="trial", desc="search", disable=not enabled, file=sys.stderr,
-                            dynamic_ncols=True)
+            self.bar = self._new_bar()
             self.running, self.failed, self.stopped, self.best = set(), 0, 0, None
+
+        @staticmethod
+        def _new_bar():
+            return tqdm(total=total, unit="trial", desc="search", disable=not enabled, file=sys.stderr,
+                        dynamic_ncols=True)
+
+        # Tune pickles its callbacks into the experiment state (for --resume); a live tqdm
+        # bar (it wraps sys.stderr) does not survive that, so it is left out and remade
+        def __getstate__(self):
+            state = dict(self.__dict__)
+            state["bar"] = None
+            return state
+
+        def __setstate__(self, state):
+            self.__dict__.update(state)
+            self.bar = self._new_bar()
 
         def _show(self) -> None:
             best = "-" if self.best is None else f"{self.best:.5g}"
