@@ -186,9 +186,8 @@ def _unit_of(logical, skip):
 
 
 @njit(cache=True)
-def _share(t, k, ps, cp, p):
+def _share(p_req, k, ps):
     """The controlled unit's nominal pressure share P_req - (k-1) P_s, within [0, P_s]."""
-    p_req, _ = required_pressure(t, cp, p)
     return min(max(p_req - (k - 1) * ps, 0.0), ps)
 
 
@@ -282,7 +281,7 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
         direction = _direction(cs, 0, s0, tol)
         u_ff = spool_voltage(s0, s1, s2, direction, p)
         if recruited_taut and not priming:
-            share = _share(t, k, ps, cp, p)
+            share = _share(p_req, k, ps)
             feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[k - 1], p_below, cp, p)
         u_raw = u_ff + feedback
         lo, hi = cp[C_U_MIN], cp[C_U_MAX]
@@ -308,7 +307,7 @@ def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
         s2 = (xp - 2.0 * x0 + xm) / (dt * dt)
         u_raw = spool_voltage(x0, s1, s2, direction, p)
         if recruited_taut:
-            share = _share(t, k, ps, cp, p)
+            share = _share(p_req, k, ps)
             feedback *= _referred_gain(x0 + feedback / volts_per_m >= 0.0, ps, share, muscle_p[controlled], -1.0, cp, p)
         u_raw += feedback
         u[controlled] = min(max(u_raw, lo), hi)
