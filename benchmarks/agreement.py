@@ -50,12 +50,13 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from _common import load_average  # noqa: E402  (also puts this checkout first on sys.path)
+from _common import load_average, write_json  # noqa: E402  (also puts this checkout first on sys.path)
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))  # this checkout's orv_gym, not an installed one
 
+from orv_gym import ENV_IDS  # noqa: E402
 from orv_gym import simulation as S  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.integrate.reference import ReferenceIntegrator  # noqa: E402
@@ -67,7 +68,6 @@ from orv_gym.simulation import ArmTask, simulate_arm  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "agreement.json"
 CACHE = Path(__file__).parent / "results" / "random_reference.npz"
-ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
 RANDOM_EPISODES = 8
 YARDSTICK_SOLVER = SolverParams(substeps=16, tolerance=0.02)
 YARDSTICK_FACTORS = {"valve_flow_1pct": ("valve.nominal_flow_m3_s", 1.01),
@@ -353,11 +353,7 @@ def main(argv=None) -> None:
     out["random_actions"] = random_section(args.episodes, args.workers)
     out["load_average_end"] = load_average()
     out["wall_s"] = time.perf_counter() - started
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=OUT.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(out, fh, indent=2)
-    os.replace(tmp, OUT)
+    write_json(OUT, out)
     print(f"wrote {OUT}")
 
 

@@ -56,7 +56,7 @@ if str(REPO) not in sys.path:
 
 import gymnasium as gym  # noqa: E402
 
-import orv_gym  # noqa: E402,F401  (registers the envs)
+import orv_gym  # noqa: E402  (registers the envs)
 from agents.baseline import BaselinePolicy  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
@@ -66,7 +66,7 @@ from orv_gym.simulation import ArmTask  # noqa: E402
 
 # direct-mode step cost / Pendulum-v1 step cost (issue 12)
 TARGETS = {"direct_random": 6.0, "direct_baseline_actions": 2.0}
-ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
+ENV_IDS = orv_gym.ENV_IDS
 PENDULUM = "Pendulum-v1"
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_env.json"
 # name -> (action_mode, policy); policy: random | zero | baseline

@@ -17,11 +17,8 @@ dropped: at the calibrated plant it added re-slacks on the grids.)
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -31,6 +28,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from _common import write_json  # noqa: E402
+
+from orv_gym.atomic_files import atomic_write_text  # noqa: E402
 from orv_gym.params import ControllerParams, preset  # noqa: E402
 from orv_gym.simulation import simulate_arm  # noqa: E402
 from orv_gym.tasks import BENCHMARK_MASSES_KG, KTH_SWEEP, PAPER_RISES_DEG, ArmTask, condition_grid  # noqa: E402
@@ -102,14 +102,6 @@ def markdown(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
-def atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def main(argv=None) -> int:
@@ -123,9 +115,8 @@ def main(argv=None) -> int:
         rows = pool.map(evaluate, jobs, chunksize=1)
     text = markdown(rows)
     print(text)
-    atomic_write(RESULTS / "controller_design.md", text)
-    atomic_write(RESULTS / "controller_design.json",
-                 json.dumps({"wall_s": time.perf_counter() - started, "rows": rows}, indent=2) + "\n")
+    atomic_write_text(RESULTS / "controller_design.md", text)
+    write_json(RESULTS / "controller_design.json", {"wall_s": time.perf_counter() - started, "rows": rows})
     print(f"wrote benchmarks/results/controller_design.{{md,json}} in {time.perf_counter() - started:.0f} s")
     return 0
 

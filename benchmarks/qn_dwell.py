@@ -12,15 +12,14 @@ dwell) and the dip.
 
 from __future__ import annotations
 
-import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+from _common import write_json  # noqa: E402
 
 from orv_gym.metrics import recruitment_events  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
@@ -58,15 +57,8 @@ def main() -> int:
     rows = [run(v, law, q) for v in ("orv", "mvs") for law in ("study", "corrected") for q in QN_SWEEP_LPM]
     for r in rows:
         print(r)
-    RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / "qn_dwell.json"
-    fd, tmp = tempfile.mkstemp(dir=RESULTS, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump({"rows": rows}, fh, indent=2)
-        fh.write("\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, out)
+    write_json(out, {"rows": rows})
     print(f"wrote {out}")
     return 0
 

@@ -14,10 +14,7 @@ fraction on the study's 24-condition grid and on the benchmark grid.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -28,7 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-import orv_gym  # noqa: E402,F401  (registers the ids)
+from _common import write_json  # noqa: E402
+
+from orv_gym import ENV_IDS  # noqa: E402  (importing orv_gym registers the ids)
 from orv_gym.tasks import (  # noqa: E402
     BENCHMARK_MASS_RANGE_KG,
     BENCHMARK_MASSES_KG,
@@ -37,7 +36,6 @@ from orv_gym.tasks import (  # noqa: E402
 )
 
 RESULTS = REPO / "benchmarks" / "results"
-ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
 RANGES = {"benchmark (default)": BENCHMARK_MASS_RANGE_KG, "study grid range": (min(PAPER_MASSES_KG), max(PAPER_MASSES_KG))}
 
 
@@ -74,14 +72,7 @@ def main(argv=None) -> int:
             out["grids"][f"{valve}, {grid}"] = {"conditions": len(hits), "recruiting": int(sum(hits))}
             print(f"{valve} {grid} grid: {sum(hits)}/{len(hits)} conditions recruit", flush=True)
     out["wall_s"] = time.perf_counter() - started
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(out, fh, indent=2)
-        fh.write("\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, args.out)
+    write_json(args.out, out)
     print(f"wrote {args.out}")
     return 0
 
