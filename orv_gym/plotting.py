@@ -100,7 +100,7 @@ def plot_bench(result: RunResult, path: str | Path) -> None:
 
 
 def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str) -> None:
-    fig, axes = _figure(4, 1, figsize=(8, 10.5), sharex=True)
+    fig, axes = _figure(5, 1, figsize=(8, 12.5), sharex=True)
     drawn_ref = False
     for i, tr in enumerate(trajectories):
         lab = f"{tr['policy']} {tr['valve'].upper()}"
@@ -115,6 +115,11 @@ def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str
         pressures = np.asarray(tr["muscle_pressures"])
         if pressures.ndim == 2 and pressures.shape[1] > 1:
             axes[3].plot(tr["time"], pressures[:, 1] / 1e3, color=f"C{i % 10}", lw=1.1)
+        command = np.asarray(tr.get("valve_command", ()))
+        if command.ndim == 2:
+            for j in range(command.shape[1]):  # MVS: valve 1 solid, valve 2 dashed, ...
+                axes[4].step(tr["time"], command[:, j], where="pre", color=f"C{i % 10}", lw=1.0,
+                             ls=("-", "--", ":", "-.")[j % 4])
     axes[0].set_ylabel("angle (deg)")
     axes[0].legend(fontsize=7, loc="lower right")
     axes[0].set_title(title)
@@ -122,7 +127,8 @@ def plot_trajectories(trajectories: Sequence[dict], path: str | Path, title: str
     axes[1].axhline(0, color="0.6", lw=0.8)
     axes[2].set_ylabel("recruitment state")
     axes[3].set_ylabel("muscle 2 pressure (kPa)")
-    axes[3].set_xlabel("time (s)")
+    axes[4].set_ylabel("valve command (V)\n(MVS: valve 2 dashed)")
+    axes[4].set_xlabel("time (s)")
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
 
@@ -281,3 +287,73 @@ def plot_qn_sweep(trajectories: Sequence[dict], path: str | Path) -> None:
         axes[1, j].set_xlabel("time (s)")
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
+
+
+def plot_learning_curves(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: str | Path,
+                         title: str = "Learning curves: validation IAE") -> bool:
+    """Mean validation IAE against env steps: per group the mean over its seeds and a 95 % bootstrap band.
+
+    ``curves``: group label -> one (timesteps, mean IAE per evaluation) pair per seed, as
+    :func:`orv_gym.training.read_tracking` returns them. Seeds are cut to their common evaluations.
+    """
+    drawn = False
+    fig, ax = _figure(figsize=(8, 4.8))
+    for i, (label, seeds) in enumerate(curves.items()):
+        seeds = [(np.asarray(t), np.asarray(y)) for t, y in seeds if len(t)]
+        if not seeds:
+            continue
+        n = min(len(t) for t, _ in seeds)
+        steps = seeds[0][0][:n]
+        ys = np.array([y[:n] for _, y in seeds])  # (seeds, evaluations)
+        mean = ys.mean(axis=0)
+        band = np.array([_mean_ci(ys[:, j]) for j in range(n)])
+        ax.plot(steps, mean, color=f"C{i % 10}", lw=1.4, label=f"{label} ({len(seeds)} seeds)")
+        if len(seeds) > 1:
+            ax.fill_between(steps, band[:, 0], band[:, 1], color=f"C{i % 10}", alpha=0.2, lw=0)
+        drawn = True
+    if not drawn:
+        return False
+    ax.set_yscale("log")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean IAE on the validation conditions (rad s)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return True
+
+
+def _mean_ci(values: np.ndarray) -> tuple[float, float]:
+    """95 % bootstrap CI of the mean of ``values`` over seeds (2000 replicates, percentile, fixed seed)."""
+    v = np.asarray(values, dtype=float)
+    if v.size < 2:
+        return float(v.mean()), float(v.mean())
+    rng = np.random.default_rng(0)
+    means = v[rng.integers(0, v.size, size=(2000, v.size))].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def plot_kth_search(trials: Sequence[dict], path: str | Path, title: str) -> bool:
+    """A baseline k_th search's complete trials: mean validation IAE and efficiency against k_th, best marked."""
+    done = sorted((t["params"]["kth"], t["iae"], t["efficiency"]) for t in trials
+                  if t.get("complete") and t.get("iae") is not None and "kth" in t.get("params", {}))
+    if not done:
+        return False
+    kth, iae, eff = (np.array(v, dtype=float) for v in zip(*done))
+    best = int(np.argmin(iae))
+    fig, ax = _figure(figsize=(7, 4.2))
+    ax.semilogy(kth, iae, "o-", color="C0", ms=3.5, lw=1.0)
+    ax.semilogy([kth[best]], [iae[best]], "*", color="C3", ms=12, label=f"best k_th = {kth[best]:.3f}")
+    ax.set_xlabel("k_th")
+    ax.set_ylabel("mean validation IAE (rad s)", color="C0")
+    twin = ax.twinx()
+    twin.plot(kth, eff, "s--", color="C1", ms=3, lw=0.9)
+    twin.set_ylabel("mean validation efficiency", color="C1")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper center")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    return True

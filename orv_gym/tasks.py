@@ -76,6 +76,9 @@ KTH_SWEEP = (1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4)
 BENCHMARK_MASS_RANGE_KG = (1.4, 2.2)
 BENCHMARK_MASSES_KG = (1.4, 1.6, 1.8, 2.0, 2.2)
 QN_SWEEP_LPM = (4.0, 8.0, 16.0, 32.0, 63.0)
+# the held-out test grid of the benchmark task (see VALIDATION_CONDITIONS below)
+TEST_RISES_DEG = (22.0, 27.0, 32.0, 38.0, 44.0)
+TEST_MASSES_KG = (1.5, 1.7, 1.9, 2.1)
 # a finer grid over the same ranges (2.5 deg x 0.2 kg)
 FINE_RISES_DEG = tuple(float(v) for v in np.round(np.arange(20.0, 45.0 + 1e-9, 2.5), 6))
 FINE_MASSES_KG = tuple(float(v) for v in np.round(np.arange(1.0, 2.2 + 1e-9, 0.2), 6))
@@ -85,11 +88,21 @@ GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     "paper": (PAPER_RISES_DEG, PAPER_MASSES_KG),
     "benchmark": (PAPER_RISES_DEG, BENCHMARK_MASSES_KG),
     "fine": (FINE_RISES_DEG, FINE_MASSES_KG),
+    "test": (TEST_RISES_DEG, TEST_MASSES_KG),
 }
-# the training's periodic evaluation: the corners and the middle of the paper grid, the reference case first
-TRAINING_EVAL_CONDITIONS: tuple[tuple[float, float], ...] = (
-    (20.0, 2.2), (20.0, 1.0), (45.0, 2.2), (45.0, 1.0), (30.0, 1.8), (35.0, 1.4),
+# Three disjoint uses of the benchmark task, so that a learned policy's or a
+# tuned k_th's test score is on conditions nothing was fitted or selected on:
+# * validation (the k_th / hyperparameter searches' objective and the
+#   training's periodic evaluation, which picks best_model.zip): 3 rises x 3 masses;
+# * test (the held-out grid of the learned-control results, `--grid test`):
+#   its rises are on no other grid or set, its masses on neither the benchmark
+#   nor the fine grid;
+# * training draws tasks uniformly from the benchmark ranges (a continuum, so
+#   it sees no grid point exactly).
+VALIDATION_CONDITIONS: tuple[tuple[float, float], ...] = tuple(
+    (rise, mass) for rise in (23.0, 33.0, 42.0) for mass in (1.5, 1.9, 2.1)
 )
+TRAINING_EVAL_CONDITIONS = VALIDATION_CONDITIONS
 
 
 def is_reference_condition(rise_deg: float, tip_mass_kg: float, period_s: float = STUDY_PERIOD_S) -> bool:

@@ -99,13 +99,27 @@ def test_search_space_parsing_and_checks():
         search.check_space("baseline", "orv_gym/ORVArm-v0", [search.parse_dimension("kth=0.5:1.5")])
 
 
-def test_validation_conditions_are_off_the_test_grids():
+def test_validation_conditions_are_off_every_grid_and_inside_the_benchmark_task():
+    from orv_gym.evaluation import GRIDS
+    from orv_gym.tasks import BENCHMARK_MASS_RANGE_KG
+
+    assert search.VALIDATION_CONDITIONS  # the search's set is the tasks module's
+    for name, (rises, masses) in GRIDS.items():
+        for r, m in search.VALIDATION_CONDITIONS:
+            on_grid = any(abs(r - x) < 1e-9 for x in rises) and any(abs(m - y) < 1e-9 for y in masses)
+            assert not on_grid, (name, r, m)
+    for r, m in search.VALIDATION_CONDITIONS:
+        assert 20.0 <= r <= 45.0 and BENCHMARK_MASS_RANGE_KG[0] <= m <= BENCHMARK_MASS_RANGE_KG[1]
+
+
+def test_the_held_out_test_grid_shares_no_condition_with_another_grid():
     from orv_gym.evaluation import GRIDS
 
-    for name in ("paper", "fine"):
-        rises, masses = GRIDS[name]
-        for r, m in search.VALIDATION_CONDITIONS:
-            assert not (any(abs(r - x) < 1e-9 for x in rises) and any(abs(m - y) < 1e-9 for y in masses))
+    test = {(r, m) for r in GRIDS["test"][0] for m in GRIDS["test"][1]}
+    assert len(test) == 20
+    for name, (rises, masses) in GRIDS.items():
+        if name != "test":
+            assert not test & {(r, m) for r in rises for m in masses}, name
 
 
 def test_the_local_paths_do_not_import_ray(tmp_path):

@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import zipfile
 
+import numpy as np
 import pytest
 from helpers import MVS, ORV
 
 from orv_gym import training
 from orv_gym.atomic_files import atomic_save
 from orv_gym.cli import train
+from orv_gym.tasks import VALIDATION_CONDITIONS
 
 TINY = """
 default:
@@ -58,6 +60,30 @@ def test_smoke_training_writes_a_complete_run_folder(tmp_path, tiny_hyperparams,
         assert (out / "checkpoints" / "replay_buffer.pkl").is_file()
     assert any((out / "tb").rglob("events.out.tfevents.*"))
     assert not list(out.rglob("*.tmp")) and not list(out.rglob(".*.zip"))  # no temp files left
+    # the learning curve in the study's metrics: one entry per evaluation, one value per evaluation episode
+    tracking = json.loads((out / "eval" / "tracking.json").read_text())
+    assert tracking["timesteps"] == [100, 200]
+    n_conditions = len(VALIDATION_CONDITIONS)  # the periodic evaluation's conditions
+    assert [len(v) for v in tracking["iae"]] == [n_conditions, n_conditions]
+    assert all(v > 0 for e in tracking["iae"] for v in e) and all(0 < v < 1 for e in tracking["efficiency"] for v in e)
+
+
+def test_threshold_mode_training_produces_a_valid_model(tmp_path, tiny_hyperparams):
+    """The learned k_th schedule: PPO in the threshold action mode, a few hundred steps, then used."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    code, out = run(tmp_path, tiny_hyperparams, "ppo", steps=256, extra=("--env-kwargs", "action_mode=threshold"))
+    assert code == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["env_kwargs"]["action_mode"] == "threshold"
+    env = gym.make(ORV, **config["env_kwargs"])
+    model = PPO.load(out / "model.zip", env=env, device="cpu")  # the saved action space matches the env's
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (1,) and np.isfinite(action).all()
+    _, _, _, _, info = env.step(action)
+    assert 0.4 - 1e-9 <= info["kth"] <= 1.0 + 1e-9  # the action is the baseline's k_th, mapped onto [0.4, 1]
 
 
 def test_resume_continues_from_the_last_checkpoint(tmp_path, tiny_hyperparams):
@@ -66,6 +92,8 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path, tiny_hyperparams):
     assert train.main(["--resume", str(out), "--timesteps", "300", "--no-progress"]) == 0
     latest = json.loads((out / "checkpoints" / "latest.json").read_text())
     assert latest["timesteps"] == 300
+    # the resumed run's curve continues the first one's
+    assert json.loads((out / "eval" / "tracking.json").read_text())["timesteps"] == [100, 200, 300]
     from stable_baselines3 import SAC
 
     assert SAC.load(out / "model.zip", device="cpu").num_timesteps == 300

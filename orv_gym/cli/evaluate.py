@@ -18,6 +18,7 @@ a bad one is a one-line `error:` on stderr with exit code 2.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import shlex
@@ -58,11 +59,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--valves", default="orv,mvs", help="comma list of orv, mvs (default both)")
     p.add_argument("--grid", choices=sorted(evaluation.GRIDS), default="paper",
                    help="reference: 20 deg / 2.2 kg; paper: the study's 6 rises x 4 masses (default); benchmark: "
-                        "6 rises x 1.4..2.2 kg, the envs' default task distribution; fine: 11 x 7")
+                        "6 rises x 1.4..2.2 kg, the envs' default task distribution; fine: 11 x 7; test: the held-out "
+                        "5 rises x 4 masses of the learned-control results (orv_gym.tasks)")
     p.add_argument("--dtheta", type=_number_list, nargs="+", metavar="DEG", help="rises (replace the grid's)")
     p.add_argument("--mass", type=_number_list, nargs="+", metavar="KG", help="tip masses (replace the grid's)")
     p.add_argument("--kth", type=_number_list, nargs="+", metavar="K",
                    help="k_th values for the baseline (each in (0, 1]); with --study paper default: the study's sweep")
+    p.add_argument("--reference-kth", nargs="+", metavar="VALVE=K", default=None,
+                   help="the reference of the IAE ratios per valve: the corrected baseline with this k_th, e.g. "
+                        "orv=1.0 mvs=0.5 (the best fixed k_th of a search; default k_th = 1 for both); it is "
+                        "evaluated too")
     p.add_argument("--episodes", type=integer(1), default=1, help="episodes per condition, averaged (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset (default 0)")
     p.add_argument("--workers", type=integer(1), default=os.cpu_count() or 1,
@@ -75,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list of fault scenarios (orv_gym.envs.faults.NAMED_SCENARIOS, e.g. "
                         "burst_unit1,burst_unit1_noskip) to run every policy on as well; 'skip' variants let the "
                         "MVS baseline take the failed unit out of its order, the ORV cannot")
+    p.add_argument("--randomized-plants", type=integer(0), default=0, metavar="N",
+                   help="also run every policy on N randomized plants per condition (episodes with seeds --seed..: "
+                        "orv_gym.envs.base.ROBUST_RANDOMIZE and ROBUST_OBS_NOISE, what robust policies train with)")
     p.add_argument("--study", choices=["paper"],
                    help="paper: the study's parametric studies with the baseline, both controller laws")
     p.add_argument("--docs", default=None,
@@ -106,7 +115,7 @@ def _check_out(parser: argparse.ArgumentParser, out: Path, what: str = "--out") 
 def resolve_policies(parser, args, conditions, valves, study: bool):
     """Parse and check every policy (models loaded once) before anything runs or is written."""
     try:
-        specs = [evaluation.parse_policy(t) for t in args.policies.split(",") if t.strip()]
+        specs = evaluation.parse_policies(args.policies)
     except evaluation.EvaluationError as exc:
         parser.error(str(exc))
     kths = _flat(args.kth)
@@ -126,9 +135,11 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
                 pairs.update((law, k) for k in kths)  # plain `baseline` expands to every --kth value
             else:
                 pairs.add((law, s.kth))
+    references = reference_kths(parser, args.reference_kth, valves)
     if ("corrected", 1.0) not in pairs:
-        notes.append("added the k_th = 1 baseline (corrected law): it is the reference of the IAE ratios")
+        notes.append("added the k_th = 1 baseline (corrected law): the default reference of the IAE ratios")
     pairs.add(("corrected", 1.0))
+    pairs.update(("corrected", k) for k in references.values())
     try:
         baselines = [evaluation.baseline_spec(k, law) for law, k in
                      sorted(pairs, key=lambda p: (CONTROLLER_LAWS.index(p[0]), -p[1]))]
@@ -147,7 +158,42 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
                          f"skipped {', '.join(v.upper() for v in skipped)}")
         if use:
             checked.append((s, use))
-    return checked, notes
+    return checked, notes, {v: evaluation.baseline_spec(k).label for v, k in references.items()}
+
+
+RANDOMIZED = "randomized"  # the experiment name of --randomized-plants rows
+
+
+def learning_curves(specs) -> dict[str, list]:
+    """Per multi-seed group (and per single run): the seeds' validation-IAE curves from their run folders."""
+    from ..training import read_tracking
+
+    curves: dict[str, list] = {}
+    for spec, _valves in specs:
+        if spec.kind != "learned" or spec.model_path is None:
+            continue
+        curve = read_tracking(Path(spec.model_path).parent)
+        if curve is not None:
+            group = evaluation.group_of(spec.label)
+            curves.setdefault(group[0] if group else spec.label, []).append(curve)
+    return curves
+
+
+def reference_kths(parser, items: Sequence[str] | None, valves: Sequence[str]) -> dict[str, float]:
+    """``--reference-kth orv=1.0 mvs=0.5`` -> {valve: k_th}; a one-line error naming a bad item."""
+    out: dict[str, float] = {}
+    for item in items or []:
+        valve, sep, value = item.partition("=")
+        valve = valve.strip().lower()
+        if not sep or valve not in evaluation.VALVES:
+            parser.error(f"--reference-kth {item!r}: expected VALVE=K with VALVE one of {', '.join(evaluation.VALVES)}")
+        try:
+            kth = float(value)
+            evaluation.baseline_spec(kth)
+        except (ValueError, evaluation.EvaluationError):
+            parser.error(f"--reference-kth {item!r}: k_th must be a number in (0, 1]")
+        out[valve] = kth
+    return {v: k for v, k in out.items() if v in valves}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -183,7 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [f for f in fault_names if f not in NAMED_SCENARIOS]
     if unknown:
         parser.error(f"--faults: unknown scenario(s) {unknown}; known: {sorted(NAMED_SCENARIOS)}")
-    specs, notes = resolve_policies(parser, args, conditions, valves, study)
+    specs, notes, references = resolve_policies(parser, args, conditions, valves, study)
     if not specs:
         parser.error("no policy to evaluate on the requested valves")
     show = not args.no_progress
@@ -205,6 +251,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         jobs += evaluation.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
                             keep_randomization=args.keep_randomization, experiment=f"faults:{name}",
                             env_extra={"faults": name})
+    if args.randomized_plants:
+        from ..envs.base import ROBUST_OBS_NOISE, ROBUST_RANDOMIZE
+
+        jobs += evaluation.make_jobs(specs, conditions, episodes=args.randomized_plants, seed=args.seed,
+                                     workers=args.workers, experiment=RANDOMIZED,
+                                     env_extra={"randomize": ROBUST_RANDOMIZE, "obs_noise": ROBUST_OBS_NOISE})
     extra = []
     if study:
         ref = evaluation.Condition(*evaluation.REFERENCE_CONDITION)
@@ -226,12 +278,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # 3. write (atomic, each file complete or absent)
     figures = write_plots(grid_rows, grid_traj, out) if args.plots else []
+    if args.plots and (curves := learning_curves(specs)):
+        from ..plotting import plot_learning_curves
+
+        if plot_learning_curves(curves, out / "learning_curves.png"):
+            figures.append(out / "learning_curves.png")
     atomic_write_text(out / "results.csv", evaluation.csv_text(rows))
-    summary = evaluation.summary_markdown(grid_rows, notes, command=command, figures=figures)
+    summary = evaluation.summary_markdown(grid_rows, notes, command=command, figures=figures, references=references)
     if fault_names:
-        summary += evaluation.faults_section(rows, fault_names)
+        summary += evaluation.faults_section(rows, fault_names, references)
+    if args.randomized_plants:
+        summary += evaluation.experiment_section(
+            [r for r in rows if r["experiment"] == RANDOMIZED], f"Randomized plants ({args.randomized_plants} "
+            "per condition)", "Every policy on the same plants: per episode the factors of "
+            "`orv_gym.envs.base.ROBUST_RANDOMIZE` drawn from the episode's seed, with the sensor noise of "
+            "`ROBUST_OBS_NOISE` (the baseline reads the noisy sensors too and keeps the nominal model); per "
+            "condition the metrics are averaged over the episodes.", references)
     atomic_write_text(out / "summary.md", summary)
     written = [out / "results.csv", out / "summary.md", *figures]
+    groups = evaluation.seed_groups(grid_rows, {v: evaluation.reference_of(references, v) for v in valves})
+    if groups:
+        atomic_write_text(out / "over_seeds.json", json.dumps({"command": command, "groups": groups}, indent=1))
+        written.append(out / "over_seeds.json")
     if study:
         bench = extra_results[0] if extra_results else None
         doc = evaluation.write_study(rows, trajectories, bench, docs, conditions, valves, command,
@@ -239,10 +307,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         written += doc
     total_s = time.perf_counter() - started
 
-    print(evaluation.averaged_table(grid_rows))
+    print(evaluation.averaged_table(grid_rows, references))
+    if groups:
+        print("\nlearned policies over seeds\n" + evaluation.seed_table(groups))
+    if args.randomized_plants:
+        print("\nrandomized plants")
+        print(evaluation.averaged_table([r for r in rows if r["experiment"] == RANDOMIZED], references))
     for name in fault_names:
         print(f"\nfaults: {name}")
-        print(evaluation.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]))
+        print(evaluation.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"], references))
     for n in notes:
         print(f"note: {n}")
     print(f"\n{len(rows)} rows from {sum(j.episodes * len(j.conditions) for j in jobs)} episodes "

@@ -33,6 +33,14 @@ RANDOMIZABLE = {
     "nominal_flow": "valve.nominal_flow_m3_s",
 }
 NOISE_KEYS = ("angle_rad", "pressure_pa")
+# The robustness setting of the learned-control results (docs/model.md, section 13): the plant drawn per
+# episode within +-10 % (tip mass, pre-charge, valve flow) and +-20 % (bulk modulus, the least known
+# parameter), and sensor noise of a 16-bit encoder's count (0.1 mrad, 0.006 deg) and 5 kPa on pressures.
+# Robust policies train with it (env kwargs); `evaluate.py --randomized-plants N` scores every policy on it.
+ROBUST_RANDOMIZE: dict[str, tuple[float, float]] = {
+    "tip_mass": (0.9, 1.1), "precharge_pressure": (0.9, 1.1), "bulk_modulus": (0.8, 1.2), "nominal_flow": (0.9, 1.1),
+}
+ROBUST_OBS_NOISE: dict[str, float] = {"angle_rad": 1e-4, "pressure_pa": 5e3}
 DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
 DEFAULT_RENDER_FPS = 50  # frames (one per agent step) per second of video: 20 x slowed at agent_dt = 1 ms

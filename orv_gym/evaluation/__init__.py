@@ -22,6 +22,7 @@ from ..result_rows import CSV_COLUMNS
 from ..tasks import GRIDS, REFERENCE_CONDITION
 from .conditions import Condition, EvaluationError, make_grid, trajectory_condition
 from .jobs import Job, JobResult, make_jobs, run_job, run_jobs
+from .over_seeds import group_of, seed_groups, seed_table
 from .policies import (
     PolicySpec,
     baseline_spec,
@@ -29,17 +30,32 @@ from .policies import (
     evaluation_env_kwargs,
     make_actor,
     make_env,
+    parse_policies,
     parse_policy,
+    split_policy_list,
     unique_labels,
 )
 from .rollout import Episode, average_metrics, episode_metrics, rollout
 from .study import run_bench, study_report, write_study
-from .tables import averaged, averaged_table, csv_text, faults_section, kth_table, per_condition_table, summary_markdown
+from .tables import (
+    averaged,
+    averaged_table,
+    csv_text,
+    experiment_section,
+    faults_section,
+    kth_table,
+    per_condition_table,
+    reference_of,
+    summary_markdown,
+)
 
 __all__ = [
-    "CSV_COLUMNS", "GRIDS", "REFERENCE_CONDITION", "VALVES", "Condition", "Episode", "EvaluationError", "Job",
-    "JobResult", "PolicySpec", "average_metrics", "averaged", "averaged_table", "baseline_spec", "check_policy",
-    "csv_text", "episode_metrics", "evaluation_env_kwargs", "faults_section", "kth_table", "make_actor", "make_env",
-    "make_grid", "make_jobs", "parse_policy", "per_condition_table", "rollout", "run_bench", "run_job", "run_jobs",
-    "study_report", "summary_markdown", "trajectory_condition", "unique_labels", "write_study",
+    "CSV_COLUMNS", "Condition", "Episode", "EvaluationError", "GRIDS", "Job", "JobResult", "PolicySpec",
+    "REFERENCE_CONDITION", "VALVES", "average_metrics", "averaged", "averaged_table", "baseline_spec",
+    "check_policy", "csv_text", "episode_metrics", "experiment_section", "evaluation_env_kwargs", "faults_section",
+    "group_of",
+    "kth_table", "make_actor", "make_env", "make_grid", "make_jobs", "parse_policies", "parse_policy",
+    "per_condition_table", "reference_of", "rollout", "run_bench", "run_job", "run_jobs", "seed_groups",
+    "seed_table", "split_policy_list", "study_report", "summary_markdown", "trajectory_condition", "unique_labels",
+    "write_study",
 ]

@@ -69,6 +69,7 @@ def run_job(job: Job) -> JobResult:
                 "controller": job.spec.row_controller, "experiment": job.experiment,
                 "qn_lpm": round(qn, 9), "condition": c, "time": ep.time, "reference": ep.reference,
                 "angle": ep.angle, "recruitment": ep.recruitment, "muscle_pressures": ep.muscle_pressures,
+                "valve_command": ep.valve_command,
             })
     env.close()
     return JobResult(rows, trajectories, time.perf_counter() - started)

@@ -151,6 +151,64 @@ def parse_policy(text: str) -> PolicySpec:
     return _learned_spec(Path(text))
 
 
+SEEDS_MANIFEST = "seeds.json"  # a multi-seed root (orv_gym.sweeps.seeds): ROOT/seeds.json, ROOT/seed_<N>/
+_BASELINE_KEYS = ("kth=", "controller=")
+
+
+def split_policy_list(text: str) -> list[str]:
+    """The comma list of ``--policies``, with a baseline's own ``,kth=K`` kept in its spec.
+
+    ``baseline:controller=study,kth=0.8,runs/a`` -> ``["baseline:controller=study,kth=0.8", "runs/a"]``.
+    """
+    out: list[str] = []
+    for token in (t.strip() for t in text.split(",")):
+        if not token:
+            continue
+        if out and out[-1].startswith("baseline:") and token.startswith(_BASELINE_KEYS):
+            out[-1] += "," + token
+        else:
+            out.append(token)
+    return out
+
+
+def seed_runs(root: Path) -> list[Path]:
+    """The seeds' run folders of a multi-seed root, by seed; EvaluationError if none holds a model."""
+    def seed_of(p: Path) -> int:
+        try:
+            return int(p.name.removeprefix("seed_"))
+        except ValueError:
+            return -1
+
+    runs = sorted((p for p in root.glob("seed_*") if p.is_dir() and seed_of(p) >= 0), key=seed_of)
+    runs = [p for p in runs if any((p / n).is_file() for n in MODEL_FILES)]
+    if not runs:
+        raise EvaluationError(f"policy path {str(root)!r}: a multi-seed root ({SEEDS_MANIFEST}) whose seed_<N>/ "
+                              f"folders hold no model ({' or '.join(MODEL_FILES)}) yet")
+    return runs
+
+
+def _final_model(run: Path) -> Path:
+    """A seed's final model (no selection on any evaluation), else the run folder's preferred one."""
+    return run / "model.zip" if (run / "model.zip").is_file() else run
+
+
+def parse_policies(text: str) -> list[PolicySpec]:
+    """Every policy of a ``--policies`` list; a multi-seed root (``seeds.json``) stands for each of its seeds,
+    labelled ``ROOT/seed_<N>`` (the group of the over-seeds statistics, :mod:`.over_seeds`).
+
+    A seed is scored by its final model, ``model.zip`` (as the sweep's own summary does), so that its
+    score rests on no choice made on any evaluation; a single run folder by ``best_model.zip`` first.
+    """
+    specs: list[PolicySpec] = []
+    for token in split_policy_list(text):
+        root = Path(token)
+        if not token.startswith("baseline") and (root / SEEDS_MANIFEST).is_file():
+            specs += [replace(_learned_spec(_final_model(run)), label=_run_label(run)) for run in seed_runs(root)]
+        else:
+            specs.append(parse_policy(token))
+    return specs
+
+
 def zoo_yaml(path: Path) -> Any:
     """A YAML file written by the RL Zoo (``yaml.dump`` of OrderedDicts and tuples), read without running code."""
     import yaml
@@ -210,6 +268,14 @@ def _zoo_spec(path: Path, folder: Path, params: Path, model: Path | None) -> Pol
     )
 
 
+def _run_label(folder: Path) -> str:
+    """A run folder's label: its name, or ``ROOT/seed_<N>`` for a seed of a multi-seed root."""
+    folder = folder.resolve()
+    if (folder.parent / SEEDS_MANIFEST).is_file():
+        return f"{folder.parent.name}/{folder.name}"
+    return folder.name
+
+
 def _learned_spec(path: Path) -> PolicySpec:
     if not path.exists():
         raise EvaluationError(f"policy path {str(path)!r} does not exist")
@@ -226,12 +292,12 @@ def _learned_spec(path: Path) -> PolicySpec:
             raise EvaluationError(
                 f"policy path {str(path)!r}: run folder holds neither {' nor '.join(MODEL_FILES)}"
             )
-        label = folder.resolve().name
+        label = _run_label(folder)
     else:
         if path.suffix.lower() != ".zip":
             raise EvaluationError(f"policy path {str(path)!r}: expected a run folder or a .zip model file")
         model, folder = path, path.parent
-        label = f"{folder.resolve().name}/{path.stem}"
+        label = f"{_run_label(folder)}/{path.stem}"
     config_file = folder / "config.json"
     if not config_file.is_file():
         raise EvaluationError(f"policy path {str(path)!r}: no config.json in {str(folder)!r}")

@@ -27,6 +27,7 @@ class Episode:
     angle: np.ndarray
     recruitment: np.ndarray  # aligned with ``time`` (see rollout)
     muscle_pressures: np.ndarray  # (T, n)
+    valve_command: np.ndarray  # (T, n_spools): the valve input(s) (V) of each sample's step, baseline + agent
     iae: float  # sum of the env's per-step trapezoids: exact on the control grid
     work_j: float
     energy_in_j: float
@@ -63,6 +64,7 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
 
     rec = [recruitment_from(obs)]
     pres = [np.asarray(info["muscle_pressures_pa"], dtype=float)]
+    command = [np.asarray(info["valve_command_v"], dtype=float)]
     iae = work = e_in = 0.0
     status = "ok"
     first = True
@@ -80,6 +82,7 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
         ang.append(info["angle_rad"])
         rec.append(recruitment_from(obs))
         pres.append(np.asarray(info["muscle_pressures_pa"], dtype=float))
+        command.append(np.asarray(info["valve_command_v"], dtype=float))
         if terminated:
             status = info.get("status", "terminated")
             break
@@ -88,7 +91,8 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
     recruitment = np.asarray(rec, dtype=np.int64)
     return Episode(
         time=np.asarray(t, dtype=float), reference=np.asarray(ref, dtype=float), angle=np.asarray(ang, dtype=float),
-        recruitment=recruitment, muscle_pressures=np.vstack(pres), iae=float(iae), work_j=float(work),
+        recruitment=recruitment, muscle_pressures=np.vstack(pres), valve_command=np.vstack(command),
+        iae=float(iae), work_j=float(work),
         energy_in_j=float(e_in), status=status, period_s=period,
     )
 

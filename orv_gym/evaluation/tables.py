@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from ..result_rows import (
     row_conditions,
 )
 from ..text import fmt
+from .over_seeds import seed_groups, seed_section
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -37,13 +38,22 @@ def _numbers(values) -> list[float]:
     return [float(v) for v in values if v is not None and v != "" and math.isfinite(float(v))]
 
 
-def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
-    """Per (policy, valve): mean IAE and efficiency over the conditions, vs the same valve's k_th = 1 baseline."""
+References = Mapping[str, str]  # valve -> the label of the policy the ratios refer to
+
+
+def reference_of(references: References | None, valve: str) -> str:
+    """The reference policy's label on ``valve`` (default: the corrected k_th = 1 baseline, ``baseline``)."""
+    return (references or {}).get(valve, "baseline")
+
+
+def averaged(rows: Sequence[dict], references: References | None = None) -> list[dict[str, Any]]:
+    """Per (policy, valve): mean IAE and efficiency over the conditions, vs the valve's reference policy."""
     out = []
     for policy, valve in policy_valve_pairs(rows):
         sel = [r for r in rows if r["policy"] == policy and r["valve"] == valve]
+        ref = reference_of(references, valve)
         base = {(r["dtheta_deg"], r["mass_kg"]): r for r in rows
-                if r["policy"] == "baseline" and r["valve"] == valve}
+                if r["policy"] == ref and r["valve"] == valve}
         mean_iae = float(np.mean([r["iae"] for r in sel]))
         mean_eff = mean_of(r["efficiency"] for r in sel)
         ratio = eff_diff = None
@@ -63,16 +73,16 @@ def averaged(rows: Sequence[dict]) -> list[dict[str, Any]]:
     return out
 
 
-def averaged_table(rows: Sequence[dict]) -> str:
+def averaged_table(rows: Sequence[dict], references: References | None = None) -> str:
     body = [
         (a["policy"], a["valve"].upper(), fmt(a["kth"], "g"), a["conditions"], a["failures"],
          fmt(a["mean_iae"]), fmt(a["mean_efficiency"], ".4f"), fmt(a["iae_ratio"], ".3f"),
          fmt(a["efficiency_diff"], "+.4f"), fmt(a["reslacks"], "g"), fmt(a["late_error_max_deg"], ".2f"))
-        for a in averaged(rows)
+        for a in averaged(rows, references)
     ]
     return markdown_table(
         ("policy", "valve", "k_th", "conditions", "failures", "mean IAE (rad s)", "mean efficiency",
-         "IAE / baseline", "efficiency - baseline", "re-slacks", "max late error (deg)"), body)
+         "IAE / reference", "efficiency - reference", "re-slacks", "max late error (deg)"), body)
 
 
 def per_condition_table(rows: Sequence[dict]) -> str:
@@ -122,7 +132,8 @@ def kth_table(rows: Sequence[dict]) -> str:
 
 
 def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str = "Evaluation summary",
-                     command: str = "", figures: Sequence[str | Path] = ()) -> str:
+                     command: str = "", figures: Sequence[str | Path] = (),
+                     references: References | None = None) -> str:
     parts = [f"# {title}", ""]
     if command:
         parts += [f"Command: `{command}`", ""]
@@ -138,10 +149,15 @@ def summary_markdown(rows: Sequence[dict], notes: Sequence[str] = (), title: str
         parts.append(f"* {n}")
     if notes:
         parts.append("")
+    refs = ", ".join(f"{v.upper()}: {reference_of(references, v)}" for v in VALVES
+                     if any(r["valve"] == v for r in rows))
     parts += ["## Averaged over the conditions", "",
-              "IAE / baseline: mean IAE over the mean IAE of the same valve's k_th = 1 baseline on the same "
-              "conditions; efficiency - baseline: the difference of the mean efficiencies.", "",
-              averaged_table(rows), ""]
+              f"IAE / reference: mean IAE over the mean IAE of the same valve's reference policy ({refs}) on the "
+              "same conditions; efficiency - reference: the difference of the mean efficiencies.", "",
+              averaged_table(rows, references), ""]
+    groups = seed_groups(rows, {v: reference_of(references, v) for v in VALVES})
+    if groups:
+        parts += [seed_section(groups)]
     base_kths = {r["kth"] for r in rows if is_default_baseline(r)}
     if len(base_kths) > 1:
         parts += ["## Baseline by k_th", "", kth_table(rows), ""]
@@ -170,14 +186,21 @@ def csv_text(rows: Sequence[dict]) -> str:
     return buf.getvalue()
 
 
-def faults_section(rows: Sequence[dict], fault_names: Sequence[str]) -> str:
+def faults_section(rows: Sequence[dict], fault_names: Sequence[str], references: References | None = None) -> str:
     """summary.md tables for the fault scenarios (same columns as the nominal averaged table)."""
     from ..envs.faults import NAMED_SCENARIOS
 
     parts = ["", "## Fault scenarios", "",
              "Each table averages the same grid with the fault on (orv_gym/envs/faults.py); ratios are against "
-             "the nominal k_th = 1 baseline of the same valve only when that baseline ran in the scenario.", ""]
+             "the valve's reference policy in the same scenario.", ""]
     for name in fault_names:
         parts += [f"### {name}: `{NAMED_SCENARIOS[name]}`", "",
-                  averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"]), ""]
+                  averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"], references), ""]
     return "\n".join(parts) + "\n"
+
+
+def experiment_section(rows: Sequence[dict], title: str, description: str, references: References | None = None) -> str:
+    """A summary.md section for one experiment's rows (e.g. the randomized plants): the averaged table."""
+    if not rows:
+        return ""
+    return "\n".join(["", f"## {title}", "", description, "", averaged_table(rows, references), ""]) + "\n"

@@ -12,9 +12,10 @@ trainables and the outputs stay together, as the one entry point users run.)
     python -m orv_gym.sweeps.search --out runs/search --name NAME --resume   # continue an interrupted search
 
 Objective (minimised): the mean IAE over a fixed *validation* task set
-(:data:`VALIDATION_CONDITIONS`, none of which is on the paper or the fine
-test grid), with the efficiency constraint of the config: a trial whose mean
-efficiency is below ``min_efficiency`` gets ``objective = IAE + 1 + shortfall``
+(:data:`orv_gym.tasks.VALIDATION_CONDITIONS`: 9 conditions of the benchmark
+task, none of them on the paper, benchmark, fine or held-out test grid),
+with the efficiency constraint of the config: a trial whose mean efficiency
+is below ``min_efficiency`` gets ``objective = IAE + 1 + shortfall``
 (behind every feasible trial, infeasible ones ordered by how far they miss).
 Trials report after each validation condition (baseline) or after each
 ``--report-every`` training steps (algorithms), so ASHA (default) or the
@@ -44,13 +45,10 @@ from pathlib import Path
 from typing import Any
 
 from orv_gym.atomic_files import atomic_write_text
+from orv_gym.tasks import VALIDATION_CONDITIONS
 
 from . import SweepError
 
-# 3 rises x 2 masses off both test grids (paper: 5 deg / 0.4 kg steps, fine: 2.5 deg / 0.2 kg steps)
-VALIDATION_CONDITIONS: tuple[tuple[float, float], ...] = (
-    (23.0, 1.3), (23.0, 2.1), (33.0, 1.3), (33.0, 2.1), (42.0, 1.3), (42.0, 2.1),
-)
 INFEASIBLE_PENALTY = 1.0
 BASELINE_PARAMS = ("kth",)
 VALVE_ENV_IDS = {"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}
@@ -574,7 +572,6 @@ def _plain(value):
 def write_outputs(s, exp: Path, grid, n_iter: int, wall_s: float) -> dict[str, Any]:
     import yaml
 
-
     trials = _plain(trial_table(grid, n_iter))
     best = best_trial(trials)
     atomic_write_text(exp / "trials.json", json.dumps({"trials": trials, "wall_s": wall_s}, indent=2))
@@ -592,6 +589,10 @@ def write_outputs(s, exp: Path, grid, n_iter: int, wall_s: float) -> dict[str, A
                   f"--hyperparams {exp / 'best_hyperparams.yml'}\n")
         atomic_write_text(exp / "best_hyperparams.yml",
                             header + yaml.safe_dump(_plain(best_entry(s, best["params"])), sort_keys=False))
+    if s["target"] == "baseline":
+        from orv_gym.plotting import plot_kth_search
+
+        plot_kth_search(trials, exp / "kth_curve.png", f"k_th search, {s['env']} (validation conditions)")
     return result
 
 

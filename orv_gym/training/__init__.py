@@ -10,7 +10,7 @@ holds everything needed to reproduce or resume a run::
     vecnormalize.pkl     VecNormalize statistics, when used (atomic write)
     checkpoints/         periodic checkpoints + latest.json (atomic writes)
     tb/                  TensorBoard logs
-    eval/                evaluations.npz from the evaluation callback
+    eval/                evaluations.npz (returns) and tracking.json (IAE, efficiency) of every periodic evaluation
 
 Modules: :mod:`.config` (hyperparameters, env kwargs, :class:`RunConfig`),
 :mod:`.envs` (vectorized envs), :mod:`.callbacks` (checkpoints and the best
@@ -18,7 +18,14 @@ model), :mod:`.run` (train, resume, learn).
 """
 
 from ..algorithms import algorithms, is_off_policy
-from .callbacks import AtomicCheckpointCallback, SaveBestModel, make_callbacks, save_model
+from .callbacks import (
+    AtomicCheckpointCallback,
+    SaveBestModel,
+    TrackingEvalCallback,
+    make_callbacks,
+    read_tracking,
+    save_model,
+)
 from .config import (
     HYPERPARAMS_DIR,
     HYPERPARAMS_FILE,
@@ -35,6 +42,6 @@ from .run import learn, resolve_config, resume, train
 __all__ = [
     "HYPERPARAMS_DIR", "HYPERPARAMS_FILE", "AtomicCheckpointCallback", "FixedConditions", "RunConfig",
     "SaveBestModel", "TrainingError", "algorithm", "algorithms", "build_envs", "hyperparams_path", "is_off_policy",
-    "learn", "load_hyperparams", "make_callbacks", "make_vec_env", "parse_env_kwargs", "resolve_config", "resume",
-    "save_model", "train",
+    "TrackingEvalCallback", "learn", "load_hyperparams", "make_callbacks", "make_vec_env", "parse_env_kwargs",
+    "read_tracking", "resolve_config", "resume", "save_model", "train",
 ]

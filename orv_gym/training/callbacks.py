@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -18,6 +19,7 @@ from ..atomic_files import atomic_save, atomic_write_text
 from .config import RunConfig
 
 LATEST_FILE = "latest.json"  # in checkpoints/: the newest complete checkpoint, written last
+TRACKING_FILE = "tracking.json"  # in eval/: IAE and efficiency of every periodic evaluation (learning curves)
 REPLAY_BUFFER_FILE = "replay_buffer.pkl"  # one file, overwritten: a buffer per checkpoint would fill the disk
 
 
@@ -79,12 +81,65 @@ class SaveBestModel(BaseCallback):
         return True
 
 
+class TrackingEvalCallback(EvalCallback):
+    """SB3's EvalCallback, also logging the tracking metrics of every evaluation.
+
+    The return mixes IAE and energy; the learning curves of the results are in
+    the study's metrics, so each evaluation's per-episode IAE (rad s) and
+    efficiency (work / E_in) go to TensorBoard (``eval/mean_iae``,
+    ``eval/mean_efficiency``) and to ``eval/tracking.json`` (rewritten
+    atomically after each evaluation: ``timesteps`` and, per evaluation, the
+    per-episode lists ``iae`` and ``efficiency``).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._episode = {"iae": 0.0, "work": 0.0, "energy_in": 0.0}
+        self._finished: list[dict[str, float]] = []
+        self.tracking: dict[str, list] = {"timesteps": [], "iae": [], "efficiency": []}
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        # a resumed run continues its curve (a new run's folder has no file)
+        path = Path(self.log_path).parent / TRACKING_FILE if self.log_path is not None else None
+        if path is not None and path.is_file():
+            old = json.loads(path.read_text())
+            keep = [i for i, t in enumerate(old.get("timesteps", [])) if t <= self.model.num_timesteps]
+            self.tracking = {k: [old[k][i] for i in keep] for k in ("timesteps", "iae", "efficiency")}
+
+    def _log_success_callback(self, locals_, globals_) -> None:
+        super()._log_success_callback(locals_, globals_)
+        info = locals_["info"]
+        self._episode["iae"] += float(info["step_iae_rad_s"])
+        self._episode["work"] += float(info["work_j"])
+        self._episode["energy_in"] += float(info["energy_in_j"])
+        if locals_["done"]:
+            self._finished.append(self._episode)
+            self._episode = {"iae": 0.0, "work": 0.0, "energy_in": 0.0}
+
+    def _on_step(self) -> bool:
+        self._finished = []
+        evaluations = len(self.evaluations_timesteps)
+        keep_going = super()._on_step()
+        if self._finished and (self.log_path is None or len(self.evaluations_timesteps) > evaluations):
+            iae = [e["iae"] for e in self._finished]
+            eff = [e["work"] / e["energy_in"] if e["energy_in"] > 0 else float("nan") for e in self._finished]
+            self.tracking["timesteps"].append(int(self.num_timesteps))
+            self.tracking["iae"].append(iae)
+            self.tracking["efficiency"].append(eff)
+            self.logger.record("eval/mean_iae", float(np.mean(iae)))
+            self.logger.record("eval/mean_efficiency", float(np.nanmean(eff)) if np.isfinite(eff).any() else 0.0)
+            if self.log_path is not None:
+                atomic_write_text(Path(self.log_path).parent / TRACKING_FILE, json.dumps(self.tracking))
+        return keep_going
+
+
 def make_callbacks(model_dir: Path, config: RunConfig, eval_env, off_policy: bool):
     """(all callbacks, the checkpoint callback) of a run writing into ``model_dir``."""
     callbacks: list[BaseCallback] = []
     if config.eval_freq > 0:
         callbacks.append(
-            EvalCallback(
+            TrackingEvalCallback(
                 eval_env,
                 n_eval_episodes=len(config.eval_conditions),
                 eval_freq=max(config.eval_freq // config.n_envs, 1),
@@ -98,3 +153,12 @@ def make_callbacks(model_dir: Path, config: RunConfig, eval_env, off_policy: boo
     checkpoint = AtomicCheckpointCallback(model_dir / "checkpoints", config.save_freq, config.n_envs, off_policy)
     callbacks.append(checkpoint)
     return CallbackList(callbacks), checkpoint
+
+
+def read_tracking(run_folder: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(timesteps, mean IAE per evaluation) of a run's ``eval/tracking.json``; None if it has none."""
+    path = Path(run_folder) / "eval" / TRACKING_FILE
+    if not path.is_file():
+        return None
+    data = json.loads(path.read_text())
+    return np.asarray(data["timesteps"], dtype=float), np.array([np.mean(v) for v in data["iae"]], dtype=float)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -79,7 +80,11 @@ def build_envs(config: RunConfig):
     eval_env = make_vec_env(config.env_id, 1, config.seed + 10_000, config.env_kwargs, "dummy",
                             conditions=config.eval_conditions)
     if config.vec_env == "batched":
-        eval_env = VecMonitor(eval_env)  # the same wrapper type as the training env
+        # the same wrapper type as the training env (EvalCallback warns otherwise); VecMonitor's
+        # warning that the per-env Monitors' statistics are overwritten is moot: both count the same episodes
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The environment is already wrapped with a `Monitor`")
+            eval_env = VecMonitor(eval_env)
     if config.normalize:
         env = VecNormalize(env, **config.normalize)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,

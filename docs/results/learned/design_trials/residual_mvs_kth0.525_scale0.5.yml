@@ -1,0 +1,15 @@
+default:
+  n_timesteps: 300000
+  n_envs: 8
+  env_kwargs: {action_mode: residual, agent_dt: 0.005, kth: 0.525, residual_scale_v: 0.5}
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: 0.0003
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [128, 128], log_std_init: -2.0}
