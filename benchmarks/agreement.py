@@ -58,6 +58,7 @@ if str(REPO) not in sys.path:
 
 from orv_gym import ENV_IDS  # noqa: E402
 from orv_gym import simulation as S  # noqa: E402
+from orv_gym.envs.info import task_from_info  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.integrate.reference import ReferenceIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
@@ -109,7 +110,7 @@ def random_episode(valve: str, seed: int, steps: int | None = None) -> dict:
     env = gym.make(ENV_IDS[valve], action_mode="direct")
     _, info = env.reset(seed=seed)
     base = env.unwrapped
-    y0, packed, task = base._y.copy(), base._p_plant.copy(), info["task"]
+    y0, packed, task = base._y.copy(), base._p_plant.copy(), task_from_info(info)
     rng = np.random.default_rng(1000 + seed)
     commands, angles = [], [float(y0[0])]
     while steps is None or len(commands) < steps:

@@ -58,6 +58,7 @@ import gymnasium as gym  # noqa: E402
 
 import orv_gym  # noqa: E402  (registers the envs)
 from agents.baseline import BaselinePolicy  # noqa: E402
+from orv_gym.envs.info import task_from_info  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
 from orv_gym.model.initial import initial_state  # noqa: E402
@@ -168,7 +169,7 @@ class Workload:
                 if terminated or truncated:
                     break
             episodes.append({
-                "task": info["task"],
+                "task": task_from_info(info),
                 "commands": np.ascontiguousarray(commands, dtype=np.float64),
                 "final_state": env.unwrapped._y.copy(),
                 "terminated": bool(terminated),

@@ -20,6 +20,23 @@ IDS = (ORV, MVS)
 VALVE = {env_id: valve for valve, env_id in ENV_IDS.items()}  # env id -> valve
 MODES = ("direct", "residual", "threshold")
 NOISE = {"angle_rad": 2.0e-3, "pressure_pa": 5.0e3}
+# the documented info (orv_gym/envs/_docs.py, "Info"): key -> dtype and shape (n = units, ns = spools), in order
+_F64, _I64, _BOOL = np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.bool_)
+INFO_SPEC = {
+    "time_s": (_F64, ()), "angle_rad": (_F64, ()), "rate_rad_s": (_F64, ()), "reference_rad": (_F64, ()),
+    "error_rad": (_F64, ()), "supply_pressure_pa": (_F64, ()), "muscle_pressures_pa": (_F64, ("n",)),
+    "spool_m": (_F64, ("ns",)), "valve_command_v": (_F64, ("ns",)), "recruitment_state": (_I64, ()),
+    "priming": (_BOOL, ()), "kth": (_F64, ()), "step_iae_rad_s": (_F64, ()), "work_j": (_F64, ()),
+    "energy_in_j": (_F64, ()), "energy_supply_j": (_F64, ()), "control_steps": (_I64, ()), "status_code": (_I64, ()),
+    "task_dtheta_deg": (_F64, ()), "task_mass_kg": (_F64, ()), "task_period_s": (_F64, ()), "task_hold_s": (_F64, ()),
+    "randomization_tip_mass": (_F64, ()), "randomization_precharge_pressure": (_F64, ()),
+    "randomization_bulk_modulus": (_F64, ()), "randomization_nominal_flow": (_F64, ()),
+    "fault_muscle_unit": (_I64, ()), "fault_muscle_kind": (_I64, ()), "fault_muscle_onset_s": (_F64, ()),
+    "fault_muscle_skip": (_BOOL, ()), "fault_angle_bias_rad": (_F64, ()), "fault_pressure_bias_pa": (_F64, ()),
+    "fault_supply_droop": (_F64, ()), "fault_valve_flow_factor": (_F64, ()),
+    "fault_valve_hysteresis_factor": (_F64, ()), "fault_payload_factor": (_F64, ()), "fault_payload_time_s": (_F64, ()),
+}
+INF_WHEN_NEUTRAL = {"fault_muscle_onset_s", "fault_payload_time_s"}  # no such fault: +inf (never)
 RANDOMIZE = {
     "tip_mass": (0.9, 1.1),
     "precharge_pressure": (0.9, 1.1),
@@ -38,21 +55,51 @@ def assert_same(a, b, where=""):
         assert isinstance(b, np.ndarray) and a.dtype == b.dtype, where
         assert np.array_equal(a, b), where
     else:
-        assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
+        assert type(a) is type(b) and a == b, f"{where}: {a!r} ({type(a)}) != {b!r} ({type(b)})"
 
 
 def assert_finite_info(info, where=""):
-    """Every number in an env's info dict (nested) is finite; flags and text are skipped."""
+    """Every number in an env's info is finite, except the fault times that are +inf when no such fault comes."""
     for key, value in info.items():
         if isinstance(value, dict):
             assert_finite_info(value, f"{where}{key}.")
         elif isinstance(value, (bool, str, np.bool_)):
             continue
+        elif key in INF_WHEN_NEUTRAL and np.all(value == np.inf):
+            continue
         elif isinstance(value, np.ndarray):
             assert np.all(np.isfinite(value)), f"info[{where}{key}] = {value}"
         else:
-            assert isinstance(value, (int, float)), f"info[{where}{key}] has type {type(value)}"
+            assert isinstance(value, (int, float, np.number)), f"info[{where}{key}] has type {type(value)}"
             assert math.isfinite(value), f"info[{where}{key}] = {value}"
+
+
+def info_layout(info) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """key -> (dtype, shape) of an info's entries (a batched info's ``_key`` masks and final entries left out)."""
+    out = {}
+    for key, value in info.items():
+        if key.startswith("_") or key in ("final_obs", "final_info"):
+            continue
+        assert isinstance(value, (np.ndarray, np.generic)), (key, type(value))  # numpy-typed, nothing else
+        out[key] = (value.dtype, value.shape)
+    return out
+
+
+def assert_info_layout(info, n_units: int, n_spools: int, batch: int | None = None, where=""):
+    """``info`` has exactly the documented keys (in order), dtypes and shapes; a batch has ``batch`` rows, all set."""
+    sizes = {"n": n_units, "ns": n_spools}
+    expected = {
+        key: (dtype, ((batch,) if batch is not None else ()) + tuple(sizes[d] for d in shape))
+        for key, (dtype, shape) in INFO_SPEC.items()
+    }
+    layout = info_layout(info)
+    assert list(layout) == list(expected), (where, set(layout) ^ set(expected))
+    for key, spec in expected.items():
+        assert layout[key] == spec, (where, key, layout[key], spec)
+        if batch is None:
+            assert info[key].shape != () or isinstance(info[key], np.generic), (where, key)  # scalars, not 0-d arrays
+        else:
+            assert info[f"_{key}"].dtype == np.bool_ and info[f"_{key}"].all(), (where, key)
 
 
 def bundle_volume(params: SystemParams, angle: float) -> tuple[float, float]:

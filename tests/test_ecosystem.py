@@ -1,4 +1,5 @@
-"""Issue 11: the tools RL researchers already use (RL Zoo, Gymnasium make_vec and video, packaging, threads)."""
+"""Issue 11: the tools RL researchers already use (RL Zoo, Gymnasium make_vec and video, packaging, threads,
+the fixed info layout that TorchRL and the vector envs batch)."""
 
 from __future__ import annotations
 
@@ -15,12 +16,20 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
-from helpers import MVS, ORV
+from helpers import INFO_SPEC, MODES, MVS, NOISE, ORV, RANDOMIZE, assert_info_layout, assert_same, info_layout
 
 import orv_gym
 from orv_gym import training
 from orv_gym.baseline_policy import BaselinePolicy
 from orv_gym.cli import evaluate, train
+from orv_gym.envs.info import (
+    EPISODE_KEYS,
+    FAULT_NEUTRAL,
+    MUSCLE_FAULT_KINDS,
+    RANDOMIZATION_KEYS,
+    STATUS_NAMES,
+    status_name,
+)
 from orv_gym.envs.settings import ArmActionSpace, mismatch, settings_of
 from orv_gym.evaluation import EvaluationError, parse_policy
 from orv_gym.evaluation.policies import check_policy
@@ -379,3 +388,108 @@ def test_record_video_writes_a_video_at_render_fps(tmp_path):
         assert clip.fps == 50 and clip.duration == pytest.approx(101 / 50, abs=0.05)  # 0.5 s at 0.25 x real time
     finally:
         clip.close()
+
+
+# ---------------------------------------------------------------------------- 10. one fixed info (TorchRL, vector envs)
+
+# every fault at once, each drawn from a range; with randomization and sensor noise
+ALL_FAULTS = {
+    "muscle": {"unit": 2, "kind": "leak", "size": 0.1, "onset_s": (0.05, 0.3)},
+    "payload": {"factor": (0.8, 1.2), "time_s": (0.1, 0.4)},
+    "sensor_bias": {"angle_rad": (-0.005, 0.005), "pressure_pa": (0.0, 5e3)},
+    "supply_droop": (0.85, 0.95),
+    "valve": {"flow_factor": (0.5, 1.0), "hysteresis_factor": (1.0, 2.0)},
+}
+DISTURBED = {"faults": ALL_FAULTS, "randomize": RANDOMIZE, "obs_noise": NOISE}
+CONFIGS = {"plain": {}, "disturbed": DISTURBED, "burst_skip": {"faults": "burst_unit1"}}
+
+
+def _episode_part(info, i=None):
+    return {key: info[key] if i is None else info[key][i] for key in EPISODE_KEYS}
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS))
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("env_id", [ORV, MVS])
+def test_info_has_the_same_keys_and_types_at_reset_and_every_step(env_id, mode, config):
+    """Two episodes (random actions, some end in a failure): the documented layout at every call, the
+    episode entries fixed all episode, neutral without disturbances, drawn with them."""
+    env = gym.make(env_id, action_mode=mode, agent_dt=0.005, **CONFIGS[config])
+    n_spools = 1 if env_id == ORV else 2
+    rng = np.random.default_rng(5)
+    for seed in (3, None):
+        _, info = env.reset(seed=seed)
+        assert_info_layout(info, 2, n_spools, where="reset")
+        episode = _episode_part(info)
+        assert info["status_code"] == 0 and info["time_s"] == 0.0
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+            assert_info_layout(info, 2, n_spools, where=f"step at {info['time_s']}")
+            assert_same(_episode_part(info), episode)
+            assert (info["status_code"] != 0) == terminated and status_name(info["status_code"]) in STATUS_NAMES
+            done = terminated or truncated
+        if config == "plain":
+            assert all(info[key] == 1.0 for key in RANDOMIZATION_KEYS)
+            assert all(info[key] == neutral for key, neutral in FAULT_NEUTRAL.items())
+        elif config == "disturbed":
+            assert all(info[key] != 1.0 for key in RANDOMIZATION_KEYS)  # drawn from ranges around 1
+            drawn = [key for key, neutral in FAULT_NEUTRAL.items() if info[key] != neutral]
+            assert set(drawn) == set(FAULT_NEUTRAL) - {"fault_muscle_skip"}, drawn
+        else:
+            assert (info["fault_muscle_unit"], MUSCLE_FAULT_KINDS[info["fault_muscle_kind"]]) == (1, "burst")
+            assert info["fault_muscle_skip"] == (env_id == MVS)  # the ORV cannot skip
+    env.close()
+
+
+@pytest.mark.parametrize("autoreset", ["NextStep", "SameStep"])
+@pytest.mark.parametrize("env_id", [ORV, MVS])
+def test_batched_info_has_the_same_keys_and_types_at_reset_and_every_step(env_id, autoreset):
+    """The batched env: Gymnasium's batch arrays (n rows, every _key mask set) across autoresets;
+    its SB3 adapter's per-env infos keep the single env's layout."""
+    from orv_gym.envs.sb3 import BatchedVecEnv
+
+    n, n_spools = 3, 1 if env_id == ORV else 2
+    venv = gym.make_vec(env_id, num_envs=n, autoreset_mode=autoreset, action_mode="residual", agent_dt=0.005,
+                        **DISTURBED)
+    _, infos = venv.reset(seed=0)
+    assert_info_layout(infos, 2, n_spools, batch=n, where="reset")
+    assert infos["priming"].dtype == np.bool_ and infos["fault_muscle_skip"].dtype == np.bool_  # not object arrays
+    rng = np.random.default_rng(0)
+    finals = 0
+    for k in range(230):  # past two episode ends
+        actions = rng.uniform(-0.5, 0.5, venv.action_space.shape).astype(np.float32)
+        _, _, terminated, truncated, infos = venv.step(actions)
+        assert_info_layout(infos, 2, n_spools, batch=n, where=f"step {k}")
+        if "final_info" in infos:
+            final = infos["final_info"]
+            finals += int(final["_time_s"].sum())
+            ended = terminated | truncated
+            assert np.array_equal(final["_time_s"], ended)
+            assert {key: dtype for key, (dtype, _) in info_layout(final).items()} == {
+                key: dtype for key, (dtype, _) in INFO_SPEC.items()}  # typed arrays, also for the bools
+    assert finals >= n if autoreset == "SameStep" else finals == 0
+    venv.close()
+    sb3 = BatchedVecEnv(env_id, n, {"action_mode": "residual", "agent_dt": 0.005, **DISTURBED})
+    sb3.reset()
+    for info in sb3.reset_infos:
+        assert_info_layout(info, 2, n_spools, where="sb3 reset")
+    for _ in range(101):
+        _, _, dones, step_infos = sb3.step(np.zeros((n, *sb3.action_space.shape), np.float32))
+        for info in step_infos:
+            info = {key: value for key, value in info.items() if key not in ("terminal_observation",
+                                                                             "TimeLimit.truncated")}
+            assert_info_layout(info, 2, n_spools, where="sb3 step")
+    sb3.close()
+
+
+def test_info_tables_and_docs_name_every_key():
+    from orv_gym.envs import INFO_KEYS
+
+    assert tuple(INFO_SPEC) == INFO_KEYS
+    assert STATUS_NAMES == ("ok", "muscle_strain_out_of_range", "non_finite_state")
+    doc = orv_gym.envs.ORVArmEnv.__doc__
+    for key in INFO_KEYS:
+        assert f"`{key}`" in doc, key
+    for name in STATUS_NAMES + MUSCLE_FAULT_KINDS[1:]:
+        assert name in doc, name

@@ -29,11 +29,24 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
-from helpers import IDS, MODES, MVS, NOISE, ORV, RANDOMIZE, VALVE, assert_finite_info, assert_same
+from helpers import (
+    IDS,
+    MODES,
+    MVS,
+    NOISE,
+    ORV,
+    RANDOMIZE,
+    VALVE,
+    assert_finite_info,
+    assert_info_layout,
+    assert_same,
+)
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import orv_gym
 from orv_gym.baseline_policy import BaselinePolicy
+from orv_gym.envs import STATUS_NAMES, status_name
+from orv_gym.envs.info import RANDOMIZATION_KEYS, task_from_info
 from orv_gym.params import preset
 from orv_gym.simulation import simulate_arm
 
@@ -237,7 +250,8 @@ def test_step_return_types(env_id):
     assert type(reward) is float
     assert type(terminated) is bool and type(truncated) is bool
     assert isinstance(obs, np.ndarray) and obs.dtype == np.float32
-    assert isinstance(info, dict) and isinstance(info["status"], str)
+    assert isinstance(info, dict) and type(info["status_code"]) is np.int64
+    assert status_name(info["status_code"]) == STATUS_NAMES[info["status_code"]] == "ok"
     env.close()
 
 
@@ -281,24 +295,15 @@ def test_reward_is_the_documented_sum(env_id):
     env.close()
 
 
-INFO_KEYS = {
-    "time_s", "angle_rad", "rate_rad_s", "reference_rad", "error_rad", "supply_pressure_pa",
-    "muscle_pressures_pa", "spool_m", "valve_command_v", "recruitment_state", "priming", "kth",
-    "step_iae_rad_s", "work_j", "energy_in_j", "energy_supply_j", "control_steps",
-}
-
-
 @pytest.mark.parametrize("env_id", IDS)
 def test_info_keys_are_the_documented_ones(env_id):
     env = make(env_id, units=3)
-    _, info = env.reset(seed=0)
-    assert set(info) == INFO_KEYS | {"task", "randomization", "faults"}
-    assert set(info["task"]) == {"dtheta_deg", "mass_kg", "period_s", "hold_s"}
-    _, _, _, _, info = env.step(env.action_space.sample())
-    assert set(info) == INFO_KEYS | {"status"}
     n_spools = 1 if env_id == ORV else 3
-    assert info["muscle_pressures_pa"].shape == (3,)
-    assert info["spool_m"].shape == info["valve_command_v"].shape == (n_spools,)
+    _, info = env.reset(seed=0)
+    assert_info_layout(info, 3, n_spools, where="reset")
+    assert info["status_code"] == 0 and info["task_hold_s"] == 0.0 and info["fault_muscle_unit"] == 0
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert_info_layout(info, 3, n_spools, where="step")
     env.close()
 
 
@@ -368,9 +373,9 @@ def test_different_seeds_give_different_tasks():
     randomizations = set()
     for seed in range(5):
         _, info = env.reset(seed=seed)
-        tasks.add((info["task"]["dtheta_deg"], info["task"]["mass_kg"]))
-        randomizations.add(tuple(sorted(info["randomization"].items())))
-        assert 20.0 <= info["task"]["dtheta_deg"] <= 45.0 and 1.0 <= info["task"]["mass_kg"] <= 2.2
+        tasks.add((info["task_dtheta_deg"], info["task_mass_kg"]))
+        randomizations.add(tuple(info[key] for key in RANDOMIZATION_KEYS))
+        assert 20.0 <= info["task_dtheta_deg"] <= 45.0 and 1.0 <= info["task_mass_kg"] <= 2.2
     assert len(tasks) == 5 and len(randomizations) == 5
     # and the noise differs too: same fixed task, different seeds, different observations
     env = make(ORV, obs_noise=NOISE, **REFERENCE)
@@ -391,7 +396,7 @@ def test_reset_without_seed_continues_the_rng():
     for x, y in ((first_a, first_b), (second_a, second_b), (third_a, third_b)):
         assert_same(x[0], y[0])
         assert_same(x[1], y[1])
-    assert first_a[1]["task"] != second_a[1]["task"] != third_a[1]["task"]
+    assert task_from_info(first_a[1]) != task_from_info(second_a[1]) != task_from_info(third_a[1])
     # re-seeding restarts the stream
     again = a.reset(seed=5)
     assert_same(again[0], first_a[0])
@@ -497,7 +502,7 @@ def test_unknown_reset_option():
     with pytest.raises(ValueError, match="bogus"):
         env.reset(seed=0, options={"bogus": 1})
     obs, info = env.reset(seed=0, options={"dtheta_deg": 30.0, "mass_kg": 1.5})
-    assert info["task"]["dtheta_deg"] == 30.0 and info["task"]["mass_kg"] == 1.5
+    assert info["task_dtheta_deg"] == 30.0 and info["task_mass_kg"] == 1.5
     env.close()
 
 
@@ -531,7 +536,7 @@ def test_zero_actions_never_terminate(env_id, action_mode):
         assert not any(s[2] for s in steps)
         assert [s[3] for s in steps] == [False] * 499 + [True]
         assert steps[-1][4]["time_s"] == pytest.approx(0.5)
-        assert {s[4]["status"] for s in steps} == {"ok"}
+        assert {s[4]["status_code"] for s in steps} == {0}
     env.close()
 
 
@@ -564,10 +569,10 @@ def test_physical_failure_terminates(env_id):
     obs, reward, terminated, truncated, info = steps[-1]
     assert len(steps) < 500
     assert terminated is True and truncated is False
-    assert info["status"] == "muscle_strain_out_of_range"
+    assert status_name(info["status_code"]) == "muscle_strain_out_of_range"
     assert np.all(np.isfinite(obs)) and obs in env.observation_space
     assert math.isfinite(reward) and reward <= -1.0  # includes reward_failure
-    assert all(not s[2] and s[4]["status"] == "ok" for s in steps[:-1])
+    assert all(not s[2] and s[4]["status_code"] == 0 for s in steps[:-1])
     assert info["angle_rad"] < -math.radians(45.0)  # it fell
     assert_finite_info(info)
     with pytest.raises(RuntimeError):
@@ -632,7 +637,7 @@ def test_sb3_subproc_vec_env():
         for _ in range(5):
             obs, reward, done, infos = envs.step(np.zeros((2,) + envs.action_space.shape, np.float32))
             assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward)) and not done.any()
-            assert all(i["status"] == "ok" for i in infos)
+            assert all(i["status_code"] == 0 for i in infos)
     finally:
         envs.close()
 

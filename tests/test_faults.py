@@ -23,6 +23,7 @@ import orv_gym  # noqa: F401  (registers the envs)
 from orv_gym.controller import BaselineController
 from orv_gym.envs.base import DEFAULT_PREVIEW_S
 from orv_gym.envs.faults import BURST_PORTS, NAMED_SCENARIOS, parse_faults
+from orv_gym.envs.info import FAULT_NEUTRAL, MUSCLE_FAULT_KINDS, status_name, task_from_info
 from orv_gym.envs.kernel import ANGLE_SCALE
 from orv_gym.envs.observation import ObservationLayout
 from orv_gym.integrate.fast import FastIntegrator
@@ -42,7 +43,7 @@ DT = 1.0e-3  # the default control (and agent) period
 # ORV's and the MVS's agree on them
 OBS = ObservationLayout(n_units=2, n_spools=1, n_preview=len(DEFAULT_PREVIEW_S))
 
-# what info["faults"] reports for each named scenario: exact values, or (low, high) for drawn ones
+# the fault draws the info reports for each named scenario (drawn_faults): exact values, or (low, high) for ranges
 EXPECTED_DRAWS = {
     "none": {},
     "burst_unit1": {"muscle_unit": 1, "muscle_kind": "burst", "muscle_onset_s": 0.0},
@@ -83,6 +84,23 @@ def episode(env, seed: int = 0, actions=None, on_step=None):
         k += 1
         if out[2] or out[3]:
             return obs0, info0, steps
+
+
+def drawn_faults(info) -> dict:
+    """The info's fault entries that differ from their neutral values, by the draw's name (``fault_`` cut off;
+    ``muscle_kind`` by name; ``fault_muscle_skip``, a setting, left out)."""
+    out = {}
+    for key, neutral in FAULT_NEUTRAL.items():
+        value = info[key]
+        if key == "fault_muscle_skip" or value == neutral:
+            continue
+        name = key.removeprefix("fault_")
+        out[name] = MUSCLE_FAULT_KINDS[value] if name == "muscle_kind" else value
+    return out
+
+
+def status_of(step) -> str:
+    return status_name(step[4]["status_code"])
 
 
 def iae(steps) -> float:
@@ -135,7 +153,7 @@ def test_named_scenario_runs_a_finite_episode(name, env_id):
         assert np.all(np.isfinite(obs0)) and obs0 in env.observation_space, where
         assert_finite_info(info0)
         # what was drawn is reported, and only that
-        drawn = info0["faults"]
+        drawn = drawn_faults(info0)
         expected = EXPECTED_DRAWS[name]
         assert set(drawn) == set(expected), where
         for key, want in expected.items():
@@ -147,10 +165,10 @@ def test_named_scenario_runs_a_finite_episode(name, env_id):
             assert np.all(np.isfinite(obs)) and obs in env.observation_space, where
             assert math.isfinite(reward), where
             assert_finite_info(info)
-            assert info["status"] in ("ok", "muscle_strain_out_of_range"), where
+            assert status_name(info["status_code"]) in ("ok", "muscle_strain_out_of_range"), where
         last = steps[-1]
         if name in COMPLETES:
-            assert last[3] and not last[2] and len(steps) == 500, (where, last[4]["status"])
+            assert last[3] and not last[2] and len(steps) == 500, (where, status_of(last))
         else:
             assert last[2] or last[3], where
         env.close()
@@ -178,8 +196,9 @@ def test_the_plant_gets_the_drawn_parameter_faults():
 def test_orv_cannot_skip_a_burst_unit():
     for mass in CONDITIONS:
         _, info0, steps = run(ORV, "burst_unit1", mass)
-        assert info0["faults"]["muscle_kind"] == "burst"
-        failed = steps[-1][2] and steps[-1][4]["status"] == "muscle_strain_out_of_range"
+        assert MUSCLE_FAULT_KINDS[info0["fault_muscle_kind"]] == "burst" and info0["fault_muscle_unit"] == 1
+        assert not info0["fault_muscle_skip"]  # the ORV cannot skip, whatever the option says
+        failed = steps[-1][2] and status_of(steps[-1]) == "muscle_strain_out_of_range"
         assert failed or iae(steps) > 5.0 * iae(nominal(ORV, mass)[2]), mass
         # the "skip" option changes nothing for the ORV: the same episode as without it
         assert_same_episode(run(ORV, "burst_unit1", mass), run(ORV, "burst_unit1_noskip", mass))
@@ -192,17 +211,18 @@ def test_mvs_skipping_a_burst_unit_tracks_and_without_skipping_fails():
     # with skip: unit 2 takes unit 1's place from the start, the episode completes and tracks
     steps = skip[2]
     assert len(steps) == 500 and steps[-1][3] and not steps[-1][2]
-    assert all(s[4]["status"] == "ok" for s in steps)
+    assert all(status_of(s) == "ok" for s in steps)
+    assert skip[1]["fault_muscle_skip"] and not noskip[1]["fault_muscle_skip"]
     assert iae(steps) < 2.0 * base
     # without skip: the controller keeps feeding the burst unit, the arm falls out of the window
     last = noskip[2][-1]
-    assert last[2] and last[4]["status"] == "muscle_strain_out_of_range"
+    assert last[2] and status_of(last) == "muscle_strain_out_of_range"
     assert len(noskip[2]) < 250
     # a measurable difference: far more error in a fraction of the time
     assert iae(noskip[2]) > 10.0 * iae(steps)
     # and at the heavy condition the skipping MVS still completes
     heavy = run(MVS, "burst_unit1", HEAVY)[2]
-    assert heavy[-1][3] and all(s[4]["status"] == "ok" for s in heavy)
+    assert heavy[-1][3] and all(status_of(s) == "ok" for s in heavy)
 
 
 def test_the_skipped_valve_vents_throughout():
@@ -225,7 +245,7 @@ def test_skipping_starts_at_the_onset():
     onset = 0.15
     env = make(MVS, {"muscle": {"unit": 1, "kind": "burst", "onset_s": onset, "skip": True}}, HEAVY)
     _, info0, steps = episode(env)
-    assert info0["faults"]["muscle_onset_s"] == onset
+    assert info0["fault_muscle_onset_s"] == onset
     before = [s[4]["valve_command_v"][0] for s in steps if s[4]["time_s"] <= onset + 1e-9]
     after = [s[4]["valve_command_v"][0] for s in steps if s[4]["time_s"] > onset + 1e-9]
     assert max(before) > 0.0  # unit 1 fed before the onset
@@ -259,7 +279,7 @@ def test_a_leak_changes_nothing_before_its_onset(env_id):
     env = make(env_id, LEAK_SPEC, HEAVY)
     obs0, info0, steps = episode(env, on_step=lambda e: leak_plants.append(e.unwrapped._p_plant[L.P_LEAK0 + 1]))
     n_obs0, n_info0, n_steps = nominal(env_id, HEAVY)
-    assert info0["faults"] == {"muscle_unit": 2, "muscle_kind": "leak", "muscle_onset_s": 0.2}
+    assert drawn_faults(info0) == {"muscle_unit": 2, "muscle_kind": "leak", "muscle_onset_s": 0.2}
     assert_same(obs0, n_obs0)
     before = [k for k, s in enumerate(steps) if s[4]["time_s"] < 0.2 - 1e-9]
     assert len(before) == 199
@@ -298,9 +318,9 @@ def test_leak_onset_drawn_from_a_range():
     for seed in range(5):
         _, info = env.reset(seed=seed)
         _, info_twin = twin.reset(seed=seed)
-        onset = info["faults"]["muscle_onset_s"]
+        onset = info["fault_muscle_onset_s"]
         assert 0.1 <= onset <= 0.3
-        assert onset == info_twin["faults"]["muscle_onset_s"]  # reproducible with the seed
+        assert onset == info_twin["fault_muscle_onset_s"]  # reproducible with the seed
         assert env.unwrapped._p_plant[L.P_FAULT_ONSET] == onset  # pending, armed at the drawn time
         assert env.unwrapped._p_plant[L.P_LEAK0 + 1] == 0.0
         onsets.append(onset)
@@ -412,7 +432,7 @@ def test_payload_step_changes_gravity_at_the_drawn_time(env_id):
                            inertia.append(e.unwrapped._p_plant[L.P_INERTIA])),
     )
     u = env.unwrapped
-    factor, t_step = info0["faults"]["payload_factor"], info0["faults"]["payload_time_s"]
+    factor, t_step = info0["fault_payload_factor"], info0["fault_payload_time_s"]
     assert 1.1 <= factor <= 1.3 and 0.15 <= t_step <= 0.3
     stepped = u.plant.with_overrides(**{"arm.tip_mass_kg": u.plant.arm.tip_mass_kg * factor})
     times = np.array([s[4]["time_s"] for s in steps])
@@ -425,7 +445,7 @@ def test_payload_step_changes_gravity_at_the_drawn_time(env_id):
     assert stepped.arm.gravity_torque_nm > 1.05 * u.plant.arm.gravity_torque_nm
     # the tracking reacts: identical before the step, a larger error after it
     _, n_info0, n_steps = run(env_id, None, LIGHT, seed=4)
-    assert n_info0["task"] == info0["task"]
+    assert task_from_info(n_info0) == task_from_info(info0)
     for k in np.nonzero(times <= t_step)[0]:
         assert_same(steps[k][0], n_steps[k][0], f"obs at step {k}")
     err = np.array([abs(s[4]["error_rad"]) for s in steps])
@@ -489,8 +509,8 @@ def test_sensor_bias_shifts_the_readings_not_the_plant(env_id):
 def test_sensor_bias_drawn_from_a_range_is_reported():
     env = make(MVS, {"sensor_bias": {"angle_rad": (-0.01, 0.01)}})
     obs, info = env.reset(seed=11)
-    b = info["faults"]["angle_bias_rad"]
-    assert -0.01 <= b <= 0.01 and b != 0.0 and info["faults"]["pressure_bias_pa"] == 0.0
+    b = info["fault_angle_bias_rad"]
+    assert -0.01 <= b <= 0.01 and b != 0.0 and info["fault_pressure_bias_pa"] == 0.0
     assert obs[OBS.angle] * ANGLE_SCALE - info["angle_rad"] == pytest.approx(b, abs=1e-6)
     env.close()
 
@@ -519,7 +539,7 @@ def test_same_seed_same_faulty_episodes(env_id):
     # the next episodes (no seed: the RNG continues) agree too, and draw new faults
     second = episode(a, actions=actions)
     assert_same_episode(second, episode(b, actions=actions))
-    assert first[1]["faults"] != second[1]["faults"]
+    assert drawn_faults(first[1]) != drawn_faults(second[1])
     a.close()
     b.close()
 
@@ -533,7 +553,7 @@ def test_vector_env_applies_the_faults_like_single_envs():
     for i, env in enumerate(singles):
         o, info = env.reset(seed=3 + i)
         assert np.array_equal(obs[i], o)
-        assert infos["faults"]["payload_time_s"][i] == info["faults"]["payload_time_s"]
+        assert infos["fault_payload_time_s"][i] == info["fault_payload_time_s"]
     for _ in range(60):
         obs, rewards, term, trunc, _ = venv.step(np.zeros((2, 2), np.float32))
         for i, env in enumerate(singles):
@@ -558,19 +578,19 @@ def test_the_fault_feature_leaves_the_no_fault_rng_stream_alone(env_id):
     for obs, info in firsts[1:]:
         assert_same(obs, firsts[0][0])
         assert_same(info, firsts[0][1])
-        assert info["faults"] == {}
+        assert drawn_faults(info) == {}
     seconds = [env.reset() for env in envs]
     for obs, _info in seconds[1:]:
         assert_same(obs, seconds[0][0])
     # the task is the first two uniform draws of the seeded stream: nothing drawn before or between
     rng, _ = seeding.np_random(5)
-    assert firsts[0][1]["task"]["dtheta_deg"] == rng.uniform(20.0, 45.0)
-    assert firsts[0][1]["task"]["mass_kg"] == rng.uniform(*BENCHMARK_MASS_RANGE_KG)
-    assert seconds[0][1]["task"]["dtheta_deg"] == rng.uniform(20.0, 45.0)
+    assert firsts[0][1]["task_dtheta_deg"] == rng.uniform(20.0, 45.0)
+    assert firsts[0][1]["task_mass_kg"] == rng.uniform(*BENCHMARK_MASS_RANGE_KG)
+    assert seconds[0][1]["task_dtheta_deg"] == rng.uniform(20.0, 45.0)
     # faults with fixed values draw nothing: the tasks are the no-fault env's
     fixed = gym.make(env_id, faults="degraded_valve")
-    assert fixed.reset(seed=5)[1]["task"] == firsts[0][1]["task"]
-    assert fixed.reset()[1]["task"] == seconds[0][1]["task"]
+    assert task_from_info(fixed.reset(seed=5)[1]) == task_from_info(firsts[0][1])
+    assert task_from_info(fixed.reset()[1]) == task_from_info(seconds[0][1])
     for env in envs + [fixed]:
         env.close()
 

@@ -20,12 +20,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import IDS, MODES, MVS, NOISE, ORV, RANDOMIZE
+from helpers import IDS, INF_WHEN_NEUTRAL, MODES, MVS, NOISE, ORV, RANDOMIZE
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import orv_gym  # noqa: F401  (registers the envs)
 from orv_gym.envs.faults import NAMED_SCENARIOS
+from orv_gym.envs.info import status_name
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.model import layout as L
 from orv_gym.model.initial import initial_state
@@ -409,7 +410,7 @@ def test_bad_actions_are_refused_and_the_env_stays_usable(env_id, action_mode, m
         with pytest.raises(ValueError, match=message):
             env.step(make_action(_shape_of(env_id)))
     out = env.step(np.zeros(env.action_space.shape, np.float32))
-    assert out[4]["status"] == "ok" and np.all(np.isfinite(out[0]))
+    assert status_name(out[4]["status_code"]) == "ok" and np.all(np.isfinite(out[0]))
     env.close()
 
 
@@ -519,6 +520,8 @@ def _assert_finite_numbers(info, where=""):
     for key, value in info.items():
         if key.startswith("_"):
             continue  # the vector env's masks
+        if key in INF_WHEN_NEUTRAL:
+            value = np.asarray(value)[np.asarray(value) != np.inf]  # +inf: no such fault this episode
         if isinstance(value, dict):
             _assert_finite_numbers(value, f"{where}{key}.")
         elif isinstance(value, np.ndarray):
@@ -563,7 +566,7 @@ def test_a_million_random_steps_on_every_fault_scenario():
             assert np.all(np.isfinite(rewards)), where
             _assert_finite_numbers(infos)
             for i in np.nonzero(terminated)[0]:
-                status = infos["status"][i]
+                status = status_name(infos["status_code"][i])
                 assert status in DOCUMENTED_TERMINATIONS, (where, i, status)
                 counts[status] += 1
             episodes += int(np.count_nonzero(terminated | truncated))

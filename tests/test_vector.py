@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import IDS, MVS, ORV
+from helpers import IDS, MVS, ORV, assert_same
 
 import orv_gym  # noqa: F401
 from orv_gym.envs.sb3 import BatchedVecEnv
@@ -55,10 +55,9 @@ def test_batched_equals_separate_envs_bit_for_bit(env_id, mode):
             o, r, te, tr, inf = expected[k][i]
             assert np.array_equal(obs[i], o), (k, i)
             assert rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
-            if "angle_rad" in inf:
-                assert info["_angle_rad"][i]
-                assert info["angle_rad"][i] == inf["angle_rad"]
-                assert np.array_equal(info["muscle_pressures_pa"][i], inf["muscle_pressures_pa"])
+            for key, value in inf.items():  # every info entry (a reset's where the sub-env was reset)
+                assert info[f"_{key}"][i], (k, i, key)
+                assert_same(info[key][i], value, f"step {k}, env {i}: {key}")
             ends += te or tr
     assert ends >= n  # several episodes, so autoresets were exercised
 
@@ -68,7 +67,7 @@ def test_vector_api_shapes_dtypes_and_seeding():
     obs, info = venv.reset(seed=0)
     assert obs.shape == (4,) + venv.single_observation_space.shape and obs.dtype == np.float32
     assert venv.action_space.shape == (4, 2)
-    assert info["task"]["dtheta_deg"].shape == (4,)
+    assert info["task_dtheta_deg"].shape == (4,)
     obs2, rew, term, trunc, info = venv.step(np.zeros((4, 2), np.float32))
     assert rew.shape == (4,) and term.dtype == bool and trunc.dtype == bool
     assert venv.observation_space.contains(obs2)

@@ -135,12 +135,57 @@ COMMON = """
 
     ## Info
 
-    `time_s`, `angle_rad`, `rate_rad_s`, `reference_rad`, `error_rad`,
-    `supply_pressure_pa`, `muscle_pressures_pa` (array), `spool_m` (array),
-    `valve_command_v` (array), `recruitment_state`, `priming`, `kth`,
-    `step_iae_rad_s`, `work_j`, `energy_in_j` (the spec's E_in), `energy_supply_j`,
-    `control_steps`, and `status` after a step; `task`, `randomization` and `faults`
-    (what was drawn) after reset.
+    Every `reset` and every `step` returns the same keys, in the same order,
+    each always of the same numpy type: `np.float64`, `np.int64` or `np.bool_`
+    scalars and float64 arrays of a fixed shape (`orv_gym.envs.INFO_KEYS` lists
+    them; `orv_gym/envs/info.py`). So TorchRL's `auto_register_info_dict()` and
+    the vector envs batch every entry. The per-step entries, at the instant the
+    call returns (after a reset: that of the initial state, with the per-step
+    sums 0):
+
+    | key | type | meaning |
+    |---|---|---|
+    | `time_s` | float64 | time since the start of the episode (s) |
+    | `angle_rad`, `rate_rad_s` | float64 | arm angle (rad) and rate (rad/s), true values |
+    | `reference_rad`, `error_rad` | float64 | reference angle, `reference - angle` (rad) |
+    | `supply_pressure_pa` | float64 | supply pressure (Pa), true value |
+    | `muscle_pressures_pa` | float64 (units,) | muscle pressures (Pa), true values |
+    | `spool_m` | float64 (n_spools,) | spool position(s) (m) |
+    | `valve_command_v` | float64 (n_spools,) | valve input(s) applied in the last control period (V) |
+    | `recruitment_state` | int64 | the baseline's recruitment state k, as of its last control update (the observation's entry is the returned instant's) |
+    | `priming` | bool | the baseline's priming flag, as of the same update |
+    | `kth` | float64 | the baseline's priming threshold in force |
+    | `step_iae_rad_s` | float64 | the step's `int abs(theta_ref - theta) dt` (rad s) |
+    | `work_j`, `energy_in_j`, `energy_supply_j` | float64 | the step's mechanical work, the spec's E_in and the supply energy (J) |
+    | `control_steps` | int64 | control periods the step ran (0 after a reset) |
+    | `status_code` | int64 | 0 `"ok"`, 1 `"muscle_strain_out_of_range"`, 2 `"non_finite_state"` (a non-zero code terminates); the name is `orv_gym.envs.STATUS_NAMES[code]` or `status_name(code)`; 0 after a reset |
+
+    The episode's draws, the same at its reset and at every one of its steps
+    (`orv_gym.envs.info.task_from_info(info)` gives the task as a dict):
+
+    | key | type | meaning (value when not configured) |
+    |---|---|---|
+    | `task_dtheta_deg`, `task_mass_kg`, `task_period_s`, `task_hold_s` | float64 | the task: rise (deg), tip mass (kg), rise period and hold (s) |
+    | `randomization_tip_mass`, `randomization_precharge_pressure`, `randomization_bulk_modulus`, `randomization_nominal_flow` | float64 | the `randomize` factor drawn for the plant (1.0) |
+    | `fault_muscle_unit` | int64 | the failed muscle, 1-based (0: none) |
+    | `fault_muscle_kind` | int64 | index into `orv_gym.envs.MUSCLE_FAULT_KINDS` = ("none", "leak", "burst") (0) |
+    | `fault_muscle_onset_s` | float64 | when the muscle fault starts (s) (inf: never) |
+    | `fault_muscle_skip` | bool | the MVS baseline takes the failed unit out of its order (False; always False on the ORV, which cannot skip) |
+    | `fault_angle_bias_rad`, `fault_pressure_bias_pa` | float64 | the sensor biases (0.0) |
+    | `fault_supply_droop` | float64 | the pre-charge factor (1.0) |
+    | `fault_valve_flow_factor`, `fault_valve_hysteresis_factor` | float64 | the degraded valve's factors (1.0) |
+    | `fault_payload_factor`, `fault_payload_time_s` | float64 | the tip-mass step: factor (1.0) and time (inf: never) |
+
+    The "never" times are +inf, not NaN: NaN equals nothing, itself included,
+    so Gymnasium's env checker would find two identical infos different.
+
+    The batched env (`gym.make_vec`) returns Gymnasium's batch of these: one
+    array per key with a first axis of `num_envs` and the same dtype (a
+    `bool` array for `priming` and `fault_muscle_skip`), each with its `_key`
+    mask, every row filled (a row reset in the call holds the reset's info).
+    Gymnasium's own `SyncVectorEnv` / `AsyncVectorEnv` batch an `np.bool_` into
+    an object array (they type arrays for `np.number`s only); TorchRL stacks
+    those into bool tensors.
 
     ## Version History
 

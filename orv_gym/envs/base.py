@@ -18,20 +18,14 @@ from ..model.initial import initial_state
 from ..params import CONTROLLER_LAWS, PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
 from ..tasks import BENCHMARK_MASS_RANGE_KG, PAPER_RISES_DEG, ArmTask
 from . import kernel as K
-from .buffers import StepBuffers, check_actions, step_info
+from .buffers import StepBuffers, check_actions, info_template, step_info
 from .faults import BURST_PORTS, parse_faults
+from .info import RANDOMIZABLE, episode_info
 from .observation import ObservationLayout
 from .ranges import positive_range
 from .settings import ArmActionSpace, env_settings
 
 ACTION_MODES = ("direct", "residual", "threshold")
-# randomization factors: name -> dotted parameter they multiply
-RANDOMIZABLE = {
-    "tip_mass": "arm.tip_mass_kg",
-    "precharge_pressure": "power.precharge_pressure_pa",
-    "bulk_modulus": "muscle.bulk_modulus_pa",
-    "nominal_flow": "valve.nominal_flow_m3_s",
-}
 NOISE_KEYS = ("angle_rad", "pressure_pa")
 DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
@@ -226,6 +220,7 @@ class MuscleArmEnv(gym.Env):
         self._renderer = None
         self.plant: SystemParams | None = None
         self.task: ArmTask | None = None
+        self._info_template: dict[str, Any] = {}  # every info's start: the episode's constant entries (reset)
 
     # ------------------------------------------------------------------ spaces
     def _observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -290,10 +285,8 @@ class MuscleArmEnv(gym.Env):
         obs = self._observation()
         self._sig[:] = 0.0
         self._fill_initial_signals()
+        self._info_template = info_template(episode_info(task, factors, fault_draws, self._skip))
         info = self._info()
-        info["task"] = {"dtheta_deg": rise, "mass_kg": mass, "period_s": period, "hold_s": self.hold_s}
-        info["randomization"] = dict(factors)
-        info["faults"] = dict(fault_draws)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -421,11 +414,7 @@ class MuscleArmEnv(gym.Env):
             reward -= w.failure
         if not math.isfinite(reward):
             reward = -w.failure
-        if want_info:
-            info = self._info()
-            info["status"] = L.STATUS_NAMES[status]
-        else:
-            info = None
+        info = self._info() if want_info else None
         if terminated or truncated:
             self._needs_reset = True
         if self.render_mode == "human":
@@ -465,7 +454,8 @@ class MuscleArmEnv(gym.Env):
         s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[L.state_slices(n, ns)["spool"]]
 
     def _info(self) -> dict[str, Any]:
-        return step_info(self._sig, self._k * self.control_dt, self.n_units, self.n_spools)
+        """This instant's info: the step entries (status_code included) and the episode's constant ones."""
+        return step_info(self._sig, self._k * self.control_dt, self.n_units, self.n_spools, self._info_template)
 
     # ------------------------------------------------------------------ render
     def render(self):

@@ -10,8 +10,10 @@
   offsets, settings, observation bounds and preview times). Adding a buffer is
   one entry in :data:`FIELDS` (and its use in the kernel).
 * :func:`check_actions`: validation of a single action or a batch of actions.
-* :func:`step_info`: the step ``info`` dict from the signal vector, for one env
-  (Python scalars) or a batch (arrays); the same keys either way.
+* :func:`step_info` / :func:`step_info_batch`: the ``info`` of one env (numpy
+  scalars, into a per-episode template that holds the episode's constant
+  entries, ``envs/info.py``) or the step entries of a batch (arrays); the
+  same keys either way.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from ..controller import N_CTRL, N_CTRL_STATE_BASE
 from ..integrate.fast import workspace_size
 from ..model import layout as L
 from . import kernel as K
+from .info import STEP_KEYS
 
 
 def field_sizes(n: int, ns: int, noise_rows: int) -> dict[str, int]:
@@ -124,40 +127,60 @@ _FLOATS_2 = (
     ("kth", K.SIG_KTH), ("step_iae_rad_s", K.SIG_STEP_IAE), ("work_j", K.SIG_WORK),
     ("energy_in_j", K.SIG_E_IN), ("energy_supply_j", K.SIG_E_SUPPLY),
 )
+# np.int64 of the small counts (status, recruitment state, control periods of a step), made once: a lookup
+# costs a quarter of np.int64(float), and numpy scalars are immutable, so the infos may share them
+_INT64 = tuple(np.int64(i) for i in range(1025))
 
 
-def step_info(sig: np.ndarray, time_s, n: int, ns: int) -> dict[str, Any]:
-    """The info dict from the signal vector ``sig`` (1-D: one env, Python scalars; 2-D: a batch, arrays).
+def info_template(episode: dict[str, Any]) -> dict[str, Any]:
+    """What :func:`step_info` copies and fills: the step keys (placeholders), then ``episode``'s entries.
 
-    Keys, in order: time_s, angle_rad, rate_rad_s, reference_rad, error_rad,
-    supply_pressure_pa, muscle_pressures_pa, spool_m, valve_command_v,
-    recruitment_state, priming, kth, step_iae_rad_s, work_j, energy_in_j,
-    energy_supply_j, control_steps (the env adds "status" after a step).
+    Built once per episode; copying it and setting the step entries is cheaper than building a dict of
+    the step entries and adding the episode's to it, and keeps the keys in the order of ``info.INFO_KEYS``.
+    """
+    return {**dict.fromkeys(STEP_KEYS), **episode}
+
+
+def step_info(sig: np.ndarray, time_s: float, n: int, ns: int, template: dict[str, Any]) -> dict[str, Any]:
+    """One env's info: ``template`` (:func:`info_template`) with the step entries from its signal vector.
+
+    Numpy scalars (np.float64; np.int64 for recruitment_state, control_steps and status_code;
+    np.bool_ for priming) and float64 arrays of n, ns, ns entries. The kernel writes the step's
+    status into the signals (0 after a reset), so status_code comes from there too.
     """
     b = K.N_SIG
-    if sig.ndim == 1:
-        s = sig.tolist()
-        tail = sig[b:b + n + 2 * ns].copy()  # one copy, three views of it
-        return {
-            "time_s": time_s,
-            "angle_rad": s[K.SIG_ANGLE],
-            "rate_rad_s": s[K.SIG_RATE],
-            "reference_rad": s[K.SIG_REFERENCE],
-            "error_rad": s[K.SIG_REFERENCE] - s[K.SIG_ANGLE],
-            "supply_pressure_pa": s[K.SIG_SUPPLY],
-            "muscle_pressures_pa": tail[:n],
-            "spool_m": tail[n:n + ns],
-            "valve_command_v": tail[n + ns:],
-            "recruitment_state": int(s[K.SIG_RECRUITMENT]),
-            "priming": s[K.SIG_PRIMING] != 0.0,
-            "kth": s[K.SIG_KTH],
-            "step_iae_rad_s": s[K.SIG_STEP_IAE],
-            "work_j": s[K.SIG_WORK],
-            "energy_in_j": s[K.SIG_E_IN],
-            "energy_supply_j": s[K.SIG_E_SUPPLY],
-            "control_steps": int(s[K.SIG_CONTROL_STEPS]),
-        }
-    info = {"time_s": np.asarray(time_s, dtype=float)}
+    # one tolist() and np.float64 of each Python float: cheaper than indexing the array per key
+    s = sig.tolist()
+    tail = sig[b:b + n + 2 * ns].copy()  # one copy, three views of it
+    f64 = np.float64
+    steps = int(s[K.SIG_CONTROL_STEPS])
+    info = template.copy()
+    info["time_s"] = f64(time_s)
+    info["angle_rad"] = f64(s[K.SIG_ANGLE])
+    info["rate_rad_s"] = f64(s[K.SIG_RATE])
+    info["reference_rad"] = f64(s[K.SIG_REFERENCE])
+    info["error_rad"] = f64(s[K.SIG_REFERENCE] - s[K.SIG_ANGLE])
+    info["supply_pressure_pa"] = f64(s[K.SIG_SUPPLY])
+    info["muscle_pressures_pa"] = tail[:n]
+    info["spool_m"] = tail[n:n + ns]
+    info["valve_command_v"] = tail[n + ns:]
+    info["recruitment_state"] = _INT64[int(s[K.SIG_RECRUITMENT])]
+    info["priming"] = np.True_ if s[K.SIG_PRIMING] != 0.0 else np.False_
+    info["kth"] = f64(s[K.SIG_KTH])
+    info["step_iae_rad_s"] = f64(s[K.SIG_STEP_IAE])
+    info["work_j"] = f64(s[K.SIG_WORK])
+    info["energy_in_j"] = f64(s[K.SIG_E_IN])
+    info["energy_supply_j"] = f64(s[K.SIG_E_SUPPLY])
+    info["control_steps"] = _INT64[steps] if steps < len(_INT64) else np.int64(steps)
+    info["status_code"] = _INT64[int(s[K.SIG_STATUS])]
+    return info
+
+
+def step_info_batch(sig: np.ndarray, times: list[float], n: int, ns: int) -> dict[str, np.ndarray]:
+    """The step entries of a batch (``sig``: one row per env): arrays of :func:`step_info`'s dtypes, one row
+    per env, keys in the order of ``info.STEP_KEYS``."""
+    b = K.N_SIG
+    info = {"time_s": np.asarray(times, dtype=np.float64)}
     for key, col in _FLOATS:
         info[key] = sig[:, col].copy()
     info["error_rad"] = sig[:, K.SIG_REFERENCE] - sig[:, K.SIG_ANGLE]
@@ -166,8 +189,9 @@ def step_info(sig: np.ndarray, time_s, n: int, ns: int) -> dict[str, Any]:
     info["spool_m"] = sig[:, b + n:b + n + ns].copy()
     info["valve_command_v"] = sig[:, b + n + ns:b + n + 2 * ns].copy()
     info["recruitment_state"] = sig[:, K.SIG_RECRUITMENT].astype(np.int64)
-    info["priming"] = sig[:, K.SIG_PRIMING].astype(bool)
+    info["priming"] = sig[:, K.SIG_PRIMING].astype(np.bool_)
     for key, col in _FLOATS_2:
         info[key] = sig[:, col].copy()
     info["control_steps"] = sig[:, K.SIG_CONTROL_STEPS].astype(np.int64)
+    info["status_code"] = sig[:, K.SIG_STATUS].astype(np.int64)
     return info

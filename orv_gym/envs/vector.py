@@ -21,10 +21,10 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..model.layout import STATUS_NAMES
 from . import kernel as K
 from .base import MuscleArmEnv
-from .buffers import check_actions, step_info
+from .buffers import check_actions, step_info_batch
+from .info import EPISODE_DTYPES, INFO_KEYS
 from .mvs_arm import MVSArmEnv
 from .orv_arm import ORVArmEnv
 
@@ -42,6 +42,37 @@ from .orv_arm import ORVArmEnv
 PARALLEL_MIN_ENVS = 32
 PROBE_PERIOD = 500
 PROBE_CALLS = 4
+# (info key, its batch mask's key) in the info's order, formatted once
+_KEYS_AND_MASKS = tuple((key, f"_{key}") for key in INFO_KEYS)
+# dtype -> the episode entries of that dtype, in order (EpisodeColumns keeps one block per dtype)
+_EPISODE_GROUPS: dict[np.dtype, tuple[str, ...]] = {}
+for _key, _dtype in EPISODE_DTYPES.items():
+    _EPISODE_GROUPS[_dtype] = _EPISODE_GROUPS.get(_dtype, ()) + (_key,)
+
+
+class EpisodeColumns:
+    """The sub-envs' episode info entries (task, randomization, faults), set at each sub-env's reset.
+
+    One 2-D block per dtype, a row per key and a column per sub-env, so that a step's info copies three
+    blocks instead of one array per key.
+    """
+
+    def __init__(self, num_envs: int) -> None:
+        self.blocks = {dtype: np.zeros((len(keys), num_envs), dtype=dtype) for dtype, keys in _EPISODE_GROUPS.items()}
+
+    def set_row(self, i: int, info: dict[str, Any]) -> None:
+        """Sub-env ``i``'s entries from its reset info."""
+        for dtype, keys in _EPISODE_GROUPS.items():
+            block = self.blocks[dtype]
+            for j, key in enumerate(keys):
+                block[j, i] = info[key]
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """key -> a fresh array over the sub-envs (rows of new copies: what a caller changes stays theirs)."""
+        out: dict[str, np.ndarray] = {}
+        for dtype, keys in _EPISODE_GROUPS.items():
+            out.update(zip(keys, self.blocks[dtype].copy()))
+        return out
 
 
 def step_batch(active, F, C, actions, obs, m, k0, status, parallel=False):
@@ -103,6 +134,7 @@ class MuscleArmVectorEnv(VectorEnv):
             env.bind_block(self._F[i])
         self._C = first.buffers.shared
         self._sig = slice(*first.buffers.offsets["sig"])
+        self._episode = EpisodeColumns(self.num_envs)
         self._reset_done = False
 
     # ------------------------------------------------------------------ reset
@@ -133,6 +165,7 @@ class MuscleArmVectorEnv(VectorEnv):
     def _reset_one(self, i: int, seed=None, options=None):
         obs, info = self.envs[i].reset(seed=seed, options=options)  # fills its rows of the stacked blocks
         self._elapsed[i] = 0
+        self._episode.set_row(i, info)
         return obs, info
 
     # ------------------------------------------------------------------ step
@@ -215,19 +248,36 @@ class MuscleArmVectorEnv(VectorEnv):
             self._probe_s = [0.0, 0.0]
 
     def _batched_info(self, active: np.ndarray) -> dict[str, Any]:
-        """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks)."""
+        """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks).
+
+        The inactive rows (sub-envs reset in this call) are zeros here; their reset infos fill them.
+        """
         env0 = self.envs[0]
         times = [env.control_instant * env.control_dt for env in self.envs]
-        values = step_info(self._F[:, self._sig], times, env0.n_units, env0.n_spools)
-        values["status"] = np.array([STATUS_NAMES[s] for s in self._status.tolist()], dtype=object)
+        values = step_info_batch(self._F[:, self._sig], times, env0.n_units, env0.n_spools)
+        values.update(self._episode.arrays())
+        # the _key masks: rows of one block (one fill instead of a copy of `active` per key), each its own memory
+        masks = np.empty((len(_KEYS_AND_MASKS), self.num_envs), dtype=np.bool_)
+        masks[:] = active
         infos: dict[str, Any] = {}
-        all_active = bool(active.all())
-        for key, value in values.items():
-            if not all_active:
-                value[~active] = 0 if value.dtype != object else None
+        inactive = None if active.all() else ~active
+        for (key, mask_key), mask in zip(_KEYS_AND_MASKS, masks):
+            value = values[key]
+            if inactive is not None:
+                value[inactive] = 0
             infos[key] = value
-            infos[f"_{key}"] = active.copy()
+            infos[mask_key] = mask
         return infos
+
+    def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any], env_num: int) -> dict[str, Any]:
+        """Gymnasium's batching of one sub-env's info, with its ``np.bool_`` entries batched as bool arrays.
+
+        Gymnasium types the batch array for Python scalars and ``np.number`` only, so an ``np.bool_``
+        (``priming``, ``fault_muscle_skip``) would start an object array (at reset, in ``final_info``).
+        """
+        # as Python bools they make bool arrays (same values, same key order)
+        env_info = {key: bool(value) if isinstance(value, np.bool_) else value for key, value in env_info.items()}
+        return super()._add_info(vector_infos, env_info, env_num)
 
     def render(self):
         return tuple(env.render() for env in self.envs)

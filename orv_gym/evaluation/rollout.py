@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from .. import metrics
+from ..envs.info import status_name
 from ..result_rows import mean_of
 from .conditions import Condition
 from .policies import Actor
@@ -81,7 +82,7 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
         rec.append(recruitment_from(obs))
         pres.append(np.asarray(info["muscle_pressures_pa"], dtype=float))
         if terminated:
-            status = info.get("status", "terminated")
+            status = status_name(info["status_code"])
             break
         if truncated or info["time_s"] >= period - 1e-9:
             break

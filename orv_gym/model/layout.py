@@ -2,7 +2,8 @@
 
 The compiled model sees parameters as one float64 vector and the plant state
 as one float64 vector; a step reports one of the ``STATUS_*`` codes
-(:data:`STATUS_NAMES` gives their text, for results and infos). The index constants here are module globals, which
+(:data:`STATUS_NAMES` gives their text, for results; the envs' info carries the code, ``status_code``,
+named by ``orv_gym.envs.STATUS_NAMES``). The index constants here are module globals, which
 numba freezes into the compiled code.
 
 State vector (``n`` muscles, ``ns`` spools: 1 for the ORV, ``n`` for the MVS)::
