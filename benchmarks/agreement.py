@@ -28,11 +28,15 @@
    initial state and the commands, so later runs (other integrator settings)
    are cheap.
 
-4. An integrator variant on the same random episodes (not the default):
-   ``FastIntegrator(known_spool=True)``, the spools integrated apart and fed
-   to the rest's ROS2 step as a known input (``fast.advance_known_spool``):
-   its errors, substeps and replay wall time next to the default's, measured
-   in the same process.
+4. Integrator variants on the same random episodes (not the default), next
+   to the default ("ros2") and measured in the same process: errors (episode
+   max angle error, muscle-pressure error percentiles), substeps and replay
+   wall time. ``method="known_spool"``: the spools integrated apart and fed
+   to the rest's ROS2 step as a known input (``fast.advance_known_spool``);
+   ``method="exact_spool"``: exact (closed-form) spools, substeps ending at
+   port edges, step control on the arm and fluid volumes
+   (``fast.advance_exact_spool``). The smooth-command cases of section 1 are
+   also run with ``exact_spool`` (``agreement_variants``).
 
 tests/test_solvers.py asserts the limits; this script records the measured values.
 """
@@ -85,7 +89,7 @@ def substeps_per_step(params, task, solver_params=DEFAULT_SOLVER):
     original = S.make_integrator
 
     def counting(packed, solver, sp):
-        made["integrator"] = FastIntegrator(packed, sp.substeps, sp.tolerance)
+        made["integrator"] = FastIntegrator(packed, sp.substeps, sp.tolerance, method=sp.method)
         return made["integrator"]
 
     S.make_integrator = counting
@@ -206,37 +210,49 @@ def summary(values: list[float]) -> dict:
     return {"median": float(np.median(values)), "max": float(np.max(values)), "min": float(np.min(values))}
 
 
+# name in the JSON -> FastIntegrator method
+VARIANTS = {"default": "ros2", "known_spool": "known_spool", "exact_spool": "exact_spool"}
+
+
 def variant_section(episodes: list[dict], refs: dict, solver: SolverParams = DEFAULT_SOLVER) -> dict:
-    """The default fast path and the known-spool variant on the same episodes: error, substeps, wall time."""
-    out = {}
-    for name, known in (("default", False), ("known_spool", True)):
+    """The default fast path and its variants on the same episodes: errors, substeps, wall time."""
+    out: dict = {}
+    for name, method in VARIANTS.items():
         for valve in ENV_IDS:
             rows = []
             for ep in (e for e in episodes if e["valve"] == valve):
-                warm = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, known_spool=known)
+                warm = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, method=method)
                 replay(ep["packed"], ep["y0"], ep["commands"][:2], warm)
-                integ = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, known_spool=known)
+                integ = FastIntegrator(ep["packed"], solver.substeps, solver.tolerance, method=method)
                 t0 = time.perf_counter()
                 res = replay(ep["packed"], ep["y0"], ep["commands"], integ)
                 wall = time.perf_counter() - t0
                 c = compare(res, refs[episode_key(ep)])
                 rows.append({"seed": ep["seed"], "max_angle_err_deg": c["max_angle_err_deg"],
+                             "pressure_err_kpa_p50": c["pressure_err_kpa_p50"],
                              "pressure_err_kpa_p99": c["pressure_err_kpa_p99"],
                              "substeps_per_step": integ.substeps_taken / len(ep["commands"]),
                              "replay_us_per_step": wall / len(ep["commands"]) * 1e6})
             out[f"{name}/{valve}"] = {
+                "method": method,
                 "episodes": rows,
                 "max_angle_err_deg": summary([r["max_angle_err_deg"] for r in rows]),
+                "pressure_err_kpa_p50": summary([r["pressure_err_kpa_p50"] for r in rows]),
+                "pressure_err_kpa_p99": summary([r["pressure_err_kpa_p99"] for r in rows]),
                 "substeps_per_step_mean": float(np.mean([r["substeps_per_step"] for r in rows])),
                 "replay_us_per_step_median": float(np.median([r["replay_us_per_step"] for r in rows])),
             }
             o = out[f"{name}/{valve}"]
             print(f"variant {name:12s} {valve}: episode max angle error median {o['max_angle_err_deg']['median']:.4f} "
-                  f"max {o['max_angle_err_deg']['max']:.4f} deg, {o['substeps_per_step_mean']:.0f} substeps/step, "
+                  f"max {o['max_angle_err_deg']['max']:.4f} deg, pressure error p99 median "
+                  f"{o['pressure_err_kpa_p99']['median']:.1f} kPa, {o['substeps_per_step_mean']:.0f} substeps/step, "
                   f"{o['replay_us_per_step_median']:.0f} us/step (replay)")
-    for valve in ENV_IDS:
-        out[f"known_spool_over_default_wall/{valve}"] = (out[f"known_spool/{valve}"]["replay_us_per_step_median"]
-                                                         / out[f"default/{valve}"]["replay_us_per_step_median"])
+    for name in VARIANTS:
+        if name == "default":
+            continue
+        for valve in ENV_IDS:
+            out[f"{name}_over_default_wall/{valve}"] = (out[f"{name}/{valve}"]["replay_us_per_step_median"]
+                                                        / out[f"default/{valve}"]["replay_us_per_step_median"])
     return out
 
 
@@ -295,13 +311,37 @@ def random_section(episodes_per_valve: int, workers: int, solver: SolverParams =
 # ---------------------------------------------------------------------------
 
 
-def smooth_sections() -> tuple[list, list]:
+def smooth_row(valve: str, task: ArmTask, fast, ref, substeps: float) -> dict:
+    """One smooth-command case: largest angle difference, IAE difference, recruitment, substeps."""
+    diff = np.degrees(np.abs(fast.trajectory.angle - ref.trajectory.angle))
+    return {
+        "valve": valve, "rise_deg": task.rise_deg, "tip_mass_kg": task.tip_mass_kg,
+        "max_angle_diff_deg": float(diff.max()),
+        "iae_fast": fast.metrics["iae"], "iae_reference": ref.metrics["iae"],
+        "iae_rel_diff": fast.metrics["iae"] / ref.metrics["iae"] - 1.0,
+        "same_recruitment_instants": bool(np.array_equal(fast.trajectory.recruitment, ref.trajectory.recruitment)),
+        "fast_substeps_per_step": substeps,
+    }
+
+
+# the smooth-command cases run with the variants too (against the same reference runs)
+SMOOTH_VARIANTS = ("exact_spool",)
+
+
+def smooth_sections() -> tuple[list, list, dict]:
     rows = []
+    variant_rows: dict[str, list] = {m: [] for m in SMOOTH_VARIANTS}
     for valve in ("orv", "mvs"):
         params = preset("default", valve_type=valve)
         for task in (ArmTask(rise_deg=20.0), ArmTask(rise_deg=45.0)):
             fast, substeps = substeps_per_step(params, task)
             ref = simulate_arm(params, task, solver="reference")
+            for method in SMOOTH_VARIANTS:
+                var, var_substeps = substeps_per_step(params, task, SolverParams(method=method))
+                variant_rows[method].append(smooth_row(valve, task, var, ref, var_substeps))
+                v = variant_rows[method][-1]
+                print(f"  variant {method} {valve} {task.rise_deg:.0f} deg: max angle diff {v['max_angle_diff_deg']:.4f} "
+                      f"deg, IAE rel diff {v['iae_rel_diff']:+.2e}, {var_substeps:.1f} substeps/step")
             diff = np.degrees(np.abs(fast.trajectory.angle - ref.trajectory.angle))
             rows.append({
                 "valve": valve, "rise_deg": task.rise_deg, "tip_mass_kg": task.tip_mass_kg,
@@ -332,7 +372,7 @@ def smooth_sections() -> tuple[list, list]:
         print(f"{valve}: halving substep {sensitivity[-1]['halved_max_substep_rel']:+.2e}, "
               f"tolerance {sensitivity[-1]['halved_tolerance_rel']:+.2e}, "
               f"dp_tr {sensitivity[-1]['halved_transition_pressure_rel']:+.2e} (relative IAE change)")
-    return rows, sensitivity
+    return rows, sensitivity, variant_rows
 
 
 def main(argv=None) -> None:
@@ -348,8 +388,9 @@ def main(argv=None) -> None:
     if args.random_only and OUT.exists():
         old = json.loads(OUT.read_text())
         out["agreement"], out["sensitivity"] = old["agreement"], old["sensitivity"]
+        out["agreement_variants"] = old.get("agreement_variants", {})
     else:
-        out["agreement"], out["sensitivity"] = smooth_sections()
+        out["agreement"], out["sensitivity"], out["agreement_variants"] = smooth_sections()
     out["random_actions"] = random_section(args.episodes, args.workers)
     out["load_average_end"] = load_average()
     out["wall_s"] = time.perf_counter() - started

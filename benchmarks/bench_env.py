@@ -30,7 +30,10 @@ Sections
    argument handling, baseline controller, observation, info dict);
 4. verdicts against issue 12's targets: direct mode with uniform random
    actions at most 6x Pendulum-v1's step cost, with the baseline's smooth
-   commands at most 2x (default wrappers, per env id).
+   commands at most 2x (default wrappers, per env id). The two direct-mode
+   configurations also run with the opt-in fast-path variant
+   ``solver_method="exact_spool"`` (keys ``<valve>/<config>/exact_spool``,
+   sections 2-4, interleaved with the rest).
 
 Timed loops run with the garbage collector disabled.
 """
@@ -77,6 +80,9 @@ CONFIGS = {
     "residual_zero_baseline": ("residual", "zero"),
     "direct_baseline_actions": ("direct", "baseline"),
 }
+# the configurations also measured with a fast-path variant (the env's solver_method)
+VARIANT_METHODS = ("exact_spool",)
+VARIANT_CONFIGS = ("direct_random", "direct_baseline_actions")
 
 
 # ---------------------------------------------------------------------------
@@ -195,9 +201,9 @@ def summarize(runs: list[dict]) -> dict:
 # 3. bare plant replay
 
 
-def plant_replay(valve: str, episodes: list[dict], repeats: int) -> dict:
+def plant_replay(valve: str, episodes: list[dict], repeats: int, method: str = SolverParams.method) -> dict:
     """FastIntegrator.advance over the recorded commands (same plant, initial state and solver settings)."""
-    sp = SolverParams()
+    sp = SolverParams(method=method)
     nominal = preset("default", valve_type=valve)
     prepared = []
     for ep in episodes:
@@ -214,7 +220,7 @@ def plant_replay(valve: str, episodes: list[dict], repeats: int) -> dict:
         gc.disable()
         try:
             for packed, y0, commands, final in prepared:
-                integ = FastIntegrator(packed, sp.substeps, sp.tolerance)
+                integ = FastIntegrator(packed, sp.substeps, sp.tolerance, method=sp.method)
                 y, quad = y0.copy(), np.zeros(L.N_QUAD)
                 advance = integ.advance
                 dt = sp.control_dt_s
@@ -275,6 +281,12 @@ def main(argv=None) -> int:
         workloads[f"{valve}/direct_random_unwrapped"] = Workload(
             env_id, {"action_mode": "direct"}, "random", episodes, seed=200, unwrapped=True
         )
+        for method in VARIANT_METHODS:
+            for name in VARIANT_CONFIGS:
+                mode, policy = CONFIGS[name]
+                workloads[f"{valve}/{name}/{method}"] = Workload(
+                    env_id, {"action_mode": mode, "solver_method": method}, policy, episodes, seed=200
+                )
 
     # -- 1. warm-up ---------------------------------------------------------------
     t0 = time.perf_counter()
@@ -294,22 +306,28 @@ def main(argv=None) -> int:
 
     # -- 3. bare plant ------------------------------------------------------------------
     plant_results: dict[str, dict] = {}
-    for valve in ENV_IDS:
-        for name in CONFIGS:
-            key = f"{valve}/{name}"
-            rec = workloads[key].record()
-            plant = plant_replay(valve, rec, repeats)
-            env_us = env_results[key]["us_per_step_median"]
-            plant["env_us_per_step_median"] = env_us
-            plant["env_over_plant"] = env_us / plant["us_per_step_median"]
-            plant["env_minus_plant_us"] = env_us - plant["us_per_step_median"]
-            plant_results[key] = plant
+    replays = [(f"{valve}/{name}", valve, SolverParams.method) for valve in ENV_IDS for name in CONFIGS]
+    replays += [(f"{valve}/{name}/{method}", valve, method)
+                for valve in ENV_IDS for method in VARIANT_METHODS for name in VARIANT_CONFIGS]
+    for key, valve, method in replays:
+        rec = workloads[key].record()
+        plant = plant_replay(valve, rec, repeats, method)
+        env_us = env_results[key]["us_per_step_median"]
+        plant["env_us_per_step_median"] = env_us
+        plant["env_over_plant"] = env_us / plant["us_per_step_median"]
+        plant["env_minus_plant_us"] = env_us - plant["us_per_step_median"]
+        plant_results[key] = plant
 
     # -- 4. verdicts ----------------------------------------------------------------------
     verdicts, target_met = [], {}
     for valve, env_id in ENV_IDS.items():
-        for key, label in ((f"{valve}/direct_random", "random actions"),
-                           (f"{valve}/direct_baseline_actions", "baseline actions (smooth)")):
+        checks = [(f"{valve}/direct_random", "random actions"),
+                  (f"{valve}/direct_baseline_actions", "baseline actions (smooth)")]
+        checks += [(f"{valve}/{name}/{method}", f"{label}, solver_method={method}")
+                   for method in VARIANT_METHODS
+                   for name, label in (("direct_random", "random actions"),
+                                       ("direct_baseline_actions", "baseline actions (smooth)"))]
+        for key, label in checks:
             res = env_results[key]
             TARGET_RATIO = TARGETS[key.split("/")[1]]
             met = res["ratio_to_pendulum"] <= TARGET_RATIO

@@ -335,6 +335,10 @@ class ControllerParams:
             )
 
 
+# the fast path's loops by name (orv_gym.integrate.fast.METHODS, kept equal by a test)
+SOLVER_METHODS = ("ros2", "known_spool", "exact_spool")
+
+
 @dataclass(frozen=True)
 class SolverParams:
     """Fast-path integration settings.
@@ -342,18 +346,23 @@ class SolverParams:
     ``substeps``: the largest substep is ``control_dt_s / substeps``; the
     embedded error estimate refines below it (the spool transient after each
     input change). ``tolerance`` scales the per-state error scales of
-    :func:`orv_gym.integrate.fast.error_scale`. Defaults chosen by the
-    fast-vs-reference agreement study in docs/model.md.
+    :func:`orv_gym.integrate.fast.error_scale`. ``method``: the fast path's
+    loop (``orv_gym.integrate.fast.METHODS``): "ros2" (the default) or the
+    opt-in variants "exact_spool" and "known_spool" (docs/model.md §9).
+    Defaults chosen by the fast-vs-reference agreement study in docs/model.md.
     """
 
     control_dt_s: float = 1.0e-3
     substeps: int = 4
     tolerance: float = 1.0
+    method: str = "ros2"
 
     def validate(self) -> None:
         _positive(self, "control_dt_s", "tolerance")
         if not _is_int(self.substeps) or self.substeps < 1:
             raise ParameterError(f"SolverParams.substeps must be an int >= 1, got {self.substeps!r}")
+        if self.method not in SOLVER_METHODS:
+            raise ParameterError(f"SolverParams.method must be one of {SOLVER_METHODS}, got {self.method!r}")
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ SOLVERS = ("fast", "reference")
 
 def make_integrator(packed: np.ndarray, solver: str, solver_params: SolverParams):
     if solver == "fast":
-        return FastIntegrator(packed, solver_params.substeps, solver_params.tolerance)
+        return FastIntegrator(packed, solver_params.substeps, solver_params.tolerance, method=solver_params.method)
     if solver == "reference":
         return ReferenceIntegrator(packed)
     raise ParameterError(f"unknown solver {solver!r}; choose one of {SOLVERS}")

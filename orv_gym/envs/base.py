@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..controller import C_KTH, BaselineController
-from ..integrate.fast import error_scale
+from ..integrate.fast import METHODS, error_scale
 from ..model import layout as L
 from ..model.initial import initial_state
 from ..params import CONTROLLER_LAWS, PRESETS, ControllerParams, ParameterError, SolverParams, SystemParams, preset
@@ -79,6 +79,7 @@ class MuscleArmEnv(gym.Env):
         faults: dict[str, Any] | str | None = None,
         solver_substeps: int = SolverParams.substeps,
         solver_tolerance: float = SolverParams.tolerance,
+        solver_method: str = SolverParams.method,
         render_mode: str | None = None,
         render_fps: float = DEFAULT_RENDER_FPS,
     ) -> None:
@@ -107,7 +108,8 @@ class MuscleArmEnv(gym.Env):
             raise ValueError(str(exc)) from None
         self.n_units = self.nominal.n_units
         self.n_spools = self.nominal.n_spools
-        self.solver = SolverParams(control_dt_s=float(control_dt), substeps=solver_substeps, tolerance=solver_tolerance)
+        self.solver = SolverParams(control_dt_s=float(control_dt), substeps=solver_substeps, tolerance=solver_tolerance,
+                                   method=solver_method)
         try:
             self.solver.validate()
         except ParameterError as exc:
@@ -213,7 +215,7 @@ class MuscleArmEnv(gym.Env):
             self.n_units, self.n_spools, self.control_steps_per_action + 1, mode=self._mode,
             residual_scale=self.residual_scale_v, kth_min=THRESHOLD_KTH_MIN, dt=self.control_dt, h_max=self._h_max,
             noise_on=self._noise_on, supply_scale=self._supply_scale, preview=self.preview_s,
-            obs_lo=self._obs_lo, obs_hi=self._obs_hi,
+            obs_lo=self._obs_lo, obs_hi=self._obs_hi, method=METHODS.index(self.solver.method),
         )
         self._C = self._buffers.shared
         self.bind_block(self._buffers.block)
@@ -261,7 +263,7 @@ class MuscleArmEnv(gym.Env):
         self._p_plant[:] = L.pack_params(plant)
         self._p_model[:] = L.pack_params(model) if overrides else self._p_plant
         self._arm_faults(plant, fault_draws)
-        self._scale[:] = error_scale(self._p_plant, self.solver.tolerance)
+        self._scale[:] = error_scale(self._p_plant, self.solver.tolerance, self.solver.method)
         self._h_first[0] = np.inf
         self._controller = BaselineController(
             model, ControllerParams(kth=self.kth, law=self.controller), self.control_dt,

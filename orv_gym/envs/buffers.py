@@ -47,7 +47,7 @@ class StepBuffers:
     def __init__(
         self, n: int, ns: int, noise_rows: int, *, mode: int, residual_scale: float, kth_min: float,
         dt: float, h_max: float, noise_on: bool, supply_scale: float, preview: np.ndarray,
-        obs_lo: np.ndarray, obs_hi: np.ndarray,
+        obs_lo: np.ndarray, obs_hi: np.ndarray, method: int = 0,
     ) -> None:
         self.n, self.ns = n, ns
         sizes = field_sizes(n, ns, noise_rows)
@@ -66,6 +66,7 @@ class StepBuffers:
         c[K.C_SUPPLY_SCALE] = supply_scale
         c[K.C_N_PREVIEW] = P
         c[K.C_N_OBS] = M
+        c[K.C_METHOD] = method
         c[K.C_FIELDS:K.C_FIELDS + len(starts)] = starts
         o = K.C_FIELDS + len(starts)
         c[o:o + P] = preview

@@ -16,7 +16,7 @@ import numba
 from numba import njit, prange
 
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
-from ..integrate.fast import advance
+from ..integrate.fast import advance_method
 from ..model import layout as L
 from ..model.system import muscle_pressures
 from ..reference import half_cosine
@@ -79,7 +79,8 @@ C_NOISE_ON = 5
 C_SUPPLY_SCALE = 6
 C_N_PREVIEW = 7
 C_N_OBS = 8
-C_FIELDS = 9
+C_METHOD = 9  # the fast path's loop, a fast.METHOD_* code
+C_FIELDS = 10
 
 # observation scales
 ANGLE_SCALE = math.pi / 4.0  # rad
@@ -189,7 +190,7 @@ def env_step(F, C, action, obs, m, k0):
         _field(F, C, F_CS), _field(F, C, F_SCALE), _field(F, C, F_H_FIRST), C[C_H_MAX], _field(F, C, F_WS),
         _field(F, C, F_JAC).reshape((N, N)), _field(F, C, F_WRR).reshape((n + 5, n + 5)), _field(F, C, F_PIV),
         _field(F, C, F_WSS).reshape((ns, 9)), noise, noise_on, p_meas, _field(F, C, F_P_TRUE),
-        _field(F, C, F_U), _field(F, C, F_SIG), err,
+        _field(F, C, F_U), _field(F, C, F_SIG), err, int(C[C_METHOD]),
     )
     if status < 2:
         sig = _field(F, C, F_SIG)
@@ -239,7 +240,7 @@ def step_batch_parallel(active, F, C, actions, obs, m, k0, status):
 def run_agent_step(
     y, quad, action_v, mode, kth_action, m, k0, dt, task,
     p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
-    noise, noise_on, pressures_meas, pressures_true, u, sig, err_state,
+    noise, noise_on, pressures_meas, pressures_true, u, sig, err_state, method=0,
 ):
     """Advance ``m`` control periods from control instant ``k0``; fill ``sig``.
 
@@ -275,7 +276,7 @@ def run_agent_step(
             if mode == MODE_RESIDUAL:
                 for s in range(ns):
                     u[s] = min(max(u[s] + action_v[s], lo), hi)
-        st, _ = advance(y, quad, u, dt, h_max, h_first, p_plant, scale, ws, jac, wrr, piv, wss)
+        st, _ = advance_method(method, y, quad, u, dt, h_max, h_first, p_plant, scale, ws, jac, wrr, piv, wss)
         steps_done += 1
         if st > status:
             status = st

@@ -91,6 +91,11 @@ def spool_acceleration(spool, velocity, hysteresis, command_v, wv, dv, kv_pct, x
     return wv * wv * (target - spool - f_hs * x_max * hysteresis) - 2.0 * dv * wv * velocity
 
 
+# |x'| / v_h beyond which the tanh model's hysteresis term is exactly +-1 (tanh(20) = 1 - 8e-18,
+# 1 in float64): there the spool equation is linear with a constant forcing
+TANH_SATURATION = 20.0
+
+
 @njit(cache=True)
 def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
     """What stands for sgn(x') in the spool equation, and its derivative in x'.
@@ -101,7 +106,7 @@ def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
     if dahl:
         return hysteresis, 0.0
     z = velocity / velocity_scale
-    if abs(z) > 20.0:
+    if abs(z) > TANH_SATURATION:
         return math.copysign(1.0, z), 0.0
     t = math.tanh(z)
     return t, (1.0 - t * t) / velocity_scale
@@ -111,3 +116,34 @@ def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
 def dahl_rate(velocity, hysteresis, travel):
     """Dahl model dh/dt = (x'/delta) (1 - h sgn(x')): h -> sgn(x') after ~delta of travel."""
     return (velocity - abs(velocity) * hysteresis) / travel
+
+
+@njit(cache=True)
+def spool_linear_response(spool, velocity, equilibrium, wv, dv, tau):
+    """Exact (spool, velocity) after ``tau`` of x'' = wv^2 (equilibrium - x) - 2 dv wv x'.
+
+    The spool equation with its hysteresis term held at +-1 (saturated) and the
+    command held: a linear oscillator about ``equilibrium`` = K_v u x_max / 100
+    - f_hs x_max sgn(x'). With A = [[0, 1], [-wv^2, -2 dv wv]], half trace
+    mu = -dv wv and delta^2 = mu^2 - det A = wv^2 (dv^2 - 1),
+    exp(A tau) = e^(mu tau) [C I + S (A - mu I)] with C = cosh(delta tau),
+    S = sinh(delta tau) / delta (over-damped), cos / sin for delta^2 < 0
+    (under-damped), C = 1, S = tau at critical damping (the default).
+    """
+    e0 = spool - equilibrium
+    d2 = wv * wv * (dv * dv - 1.0)
+    if d2 > 0.0:
+        d = math.sqrt(d2)
+        c = math.cosh(d * tau)
+        sn = math.sinh(d * tau) / d
+    elif d2 < 0.0:
+        d = math.sqrt(-d2)
+        c = math.cos(d * tau)
+        sn = math.sin(d * tau) / d
+    else:
+        c = 1.0
+        sn = tau
+    decay = math.exp(-dv * wv * tau)
+    e1 = decay * (c * e0 + sn * (dv * wv * e0 + velocity))
+    v1 = decay * (c * velocity - sn * (wv * wv * e0 + dv * wv * velocity))
+    return equilibrium + e1, v1
