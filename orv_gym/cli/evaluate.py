@@ -154,8 +154,12 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
             parser.error(str(exc))
         skipped = [v for v in valves if v not in use]
         if skipped:
-            notes.append(f"{s.label} ({s.env_id}) evaluated on {', '.join(use) or 'no requested valve'} only; "
-                         f"skipped {', '.join(v.upper() for v in skipped)}")
+            group = evaluation.group_of(s.label)
+            name = f"{group[0]} (every seed)" if group else s.label
+            note = (f"{name} ({s.env_id}) evaluated on {', '.join(use) or 'no requested valve'} only; "
+                    f"skipped {', '.join(v.upper() for v in skipped)}")
+            if note not in notes:  # one note for all the seeds of a multi-seed root
+                notes.append(note)
         if use:
             checked.append((s, use))
     return checked, notes, {v: evaluation.baseline_spec(k).label for v, k in references.items()}

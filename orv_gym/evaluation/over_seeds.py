@@ -144,6 +144,20 @@ def seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
         body)
 
 
+def per_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
+    from .tables import markdown_table
+
+    body = []
+    for g in groups:
+        for s in g["per_seed"]:
+            worst = max(s["condition_ratios"], key=lambda k: s["condition_ratios"][k])
+            body.append((g["group"], g["valve"].upper(), s["seed"], fmt(s["mean_iae"]), fmt(s["iae_ratio"], ".3f"),
+                         fmt(s["efficiency_diff"], "+.4f"), f"{fmt(s['condition_ratios'][worst], '.2f')} ({worst})",
+                         s["failures"]))
+    return markdown_table(("policy", "valve", "seed", "mean IAE (rad s)", "IAE / reference", "efficiency - reference",
+                           "worst condition ratio (deg/kg)", "failures"), body)
+
+
 def seed_section(groups: Sequence[Mapping[str, Any]]) -> str:
     if not groups:
         return ""
@@ -153,5 +167,5 @@ def seed_section(groups: Sequence[Mapping[str, Any]]) -> str:
         "efficiency minus the reference's. IQM over the seeds with a 95 % bootstrap CI (seeds resampled, "
         f"{BOOTSTRAP_REPS} replicates, percentile). Worst condition: the largest over the conditions of the "
         "median over the seeds of IAE / the reference's IAE. Numbers in `over_seeds.json`.", "",
-        seed_table(groups), "",
+        seed_table(groups), "", "### Per seed", "", per_seed_table(groups), "",
     ])

@@ -1,0 +1,62 @@
+"""The shipped learned policies (agents/models/) reproduce the committed results (docs/results/learned/)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from orv_gym import evaluation
+from orv_gym.envs.base import ROBUST_OBS_NOISE, ROBUST_RANDOMIZE
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "agents" / "models"
+RESULTS = ROOT / "docs" / "results" / "learned"
+# two held-out test conditions: a one-muscle rise and a recruiting one
+CONDITIONS = ((22.0, 1.5), (38.0, 2.1))
+
+
+def _recorded() -> dict[tuple[str, str, float, float], float]:
+    with open(RESULTS / "results.csv", newline="") as f:
+        return {(r["policy"], r["valve"], float(r["dtheta_deg"]), float(r["mass_kg"])): float(r["iae"])
+                for r in csv.DictReader(f) if r["experiment"] == "grid"}
+
+
+def _median_seeds() -> list[tuple[str, str, str]]:
+    """(seeds root, valve, median seed label) of every group of the committed over-seeds statistics."""
+    data = json.loads((RESULTS / "over_seeds.json").read_text())
+    return [(g["group"], g["valve"], g["median_seed_policy"]) for g in data["groups"]]
+
+
+@pytest.mark.parametrize("group,valve,label", _median_seeds())
+def test_a_shipped_median_seed_reproduces_its_recorded_iae(group, valve, label):
+    pytest.importorskip("stable_baselines3")
+    recorded = _recorded()
+    specs = {s.label: s for s in evaluation.parse_policies(str(MODELS / group))}
+    spec = specs[label]
+    job = evaluation.Job(spec, valve, tuple(evaluation.Condition(r, m) for r, m in CONDITIONS))
+    rows = evaluation.run_job(job).rows
+    for row, (rise, mass) in zip(rows, CONDITIONS):
+        assert row["iae"] == pytest.approx(recorded[(label, valve, rise, mass)], rel=1e-6, abs=0.0), (label, rise)
+
+
+def test_every_shipped_seed_has_its_model_statistics_and_curve():
+    roots = sorted(p.parent for p in MODELS.glob("*/seeds.json"))
+    assert roots, "no shipped models"
+    total = 0
+    for root in roots:
+        for run in sorted(root.glob("seed_*")):
+            for name in ("config.json", "model.zip", "vecnormalize.pkl", "eval/tracking.json"):
+                assert (run / name).is_file(), run / name
+            total += sum(p.stat().st_size for p in run.rglob("*") if p.is_file())
+    assert total < 50e6  # the repository stays small
+
+
+def test_the_training_script_uses_the_robustness_setting_of_the_package():
+    script = (ROOT / "agents" / "train_learned.sh").read_text()
+    robust = json.loads(re.search(r"robust='(\{.*\})'", script).group(1))
+    assert {k: tuple(v) for k, v in robust["randomize"].items()} == ROBUST_RANDOMIZE
+    assert robust["obs_noise"] == ROBUST_OBS_NOISE
