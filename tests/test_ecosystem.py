@@ -47,8 +47,10 @@ def test_shipped_hyperparams_are_one_zoo_file_per_algorithm_with_the_old_values(
     for path in SHIPPED.glob("*.yml"):
         table = yaml.safe_load(path.read_text())
         assert "default" in table, path
+        # PPO's defaults are the learned-control results' (the learned k_th schedule), the others residual
+        mode = "threshold" if path.name == "ppo.yml" else "residual"
         for entry in table.values():  # env id -> params, no algorithm level (the Zoo's KeyError 'n_timesteps')
-            assert "n_timesteps" in entry and entry["env_kwargs"]["action_mode"] == "residual", path
+            assert "n_timesteps" in entry and entry["env_kwargs"]["action_mode"] == mode, path
             assert entry["env_kwargs"]["agent_dt"] == 0.005
     sac = training.load_hyperparams(None, ORV, "sac")
     assert (sac["n_timesteps"], sac["batch_size"], sac["tau"], sac["policy_kwargs"]) == (150000, 256, 0.01,
@@ -56,7 +58,8 @@ def test_shipped_hyperparams_are_one_zoo_file_per_algorithm_with_the_old_values(
     assert training.load_hyperparams(None, MVS, "sac")["env_kwargs"] == {**RESIDUAL_5MS, "kth": 0.6}
     ppo = training.load_hyperparams(None, ORV, "ppo")
     assert ppo["normalize"] == {"norm_obs": True, "norm_reward": False, "gamma": 0.98}  # obs only, as before
-    assert (ppo["n_envs"], ppo["n_steps"], ppo["policy_kwargs"]["log_std_init"]) == (2, 1024, -1.0)
+    assert (ppo["n_envs"], ppo["n_steps"], ppo["policy_kwargs"]["log_std_init"]) == (8, 512, -1.0)
+    assert ppo["env_kwargs"] == {"action_mode": "threshold", "agent_dt": 0.005, "reward_energy": 0.003}
 
 
 def test_train_reads_a_zoo_file_a_folder_and_the_old_nested_layout(tmp_path):
