@@ -9,7 +9,7 @@
 set -euo pipefail
 M=agents/models
 groups=(orv_threshold mvs_threshold orv_residual mvs_residual orv_direct mvs_direct orv_threshold_robust
-        mvs_threshold_robust)
+        mvs_threshold_robust mvs_threshold_1m)
 refs=(--reference-kth orv=0.998 mvs=0.525)
 policies="baseline:kth=0.998,baseline:kth=0.525"
 for g in "${groups[@]}"; do policies+=",$M/$g"; done

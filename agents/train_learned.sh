@@ -27,3 +27,8 @@ python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs "acti
 python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs action_mode=direct --out "runs/${valve}_direct"
 # robust: the learned k_th schedule trained on randomized plants with sensor noise (ROBUST_RANDOMIZE, ROBUST_OBS_NOISE)
 python train.py "${common[@]}" --seeds 0 --env-kwargs "$robust" --out "runs/${valve}_threshold_robust"
+# the MVS only: the learned k_th schedule trained twice as long (a tried variant, README "Learned control")
+if [ "$valve" = mvs ]; then
+  python train.py "${common[@]}" --eval-freq 50000 --save-freq 200000 --seeds 0-4 --timesteps 1000000 \
+    --backend ray --out runs/mvs_threshold_1m
+fi
