@@ -343,17 +343,8 @@ def smooth_sections() -> tuple[list, list, dict]:
                 v = variant_rows[method][-1]
                 print(f"  variant {method} {valve} {task.rise_deg:.0f} deg: max angle diff {v['max_angle_diff_deg']:.4f} "
                       f"deg, IAE rel diff {v['iae_rel_diff']:+.2e}, {var_substeps:.1f} substeps/step")
-            diff = np.degrees(np.abs(fast.trajectory.angle - ref.trajectory.angle))
-            rows.append({
-                "valve": valve, "rise_deg": task.rise_deg, "tip_mass_kg": task.tip_mass_kg,
-                "max_angle_diff_deg": float(diff.max()),
-                "iae_fast": fast.metrics["iae"], "iae_reference": ref.metrics["iae"],
-                "iae_rel_diff": fast.metrics["iae"] / ref.metrics["iae"] - 1.0,
-                "same_recruitment_instants": bool(np.array_equal(fast.trajectory.recruitment, ref.trajectory.recruitment)),
-                "fast_substeps_per_step": substeps,
-                "reference_wall_s": ref.wall_time_s,
-            })
-            print(f"{valve} {task.rise_deg:.0f} deg: max angle diff {diff.max():.4f} deg, "
+            rows.append({**smooth_row(valve, task, fast, ref, substeps), "reference_wall_s": ref.wall_time_s})
+            print(f"{valve} {task.rise_deg:.0f} deg: max angle diff {rows[-1]['max_angle_diff_deg']:.4f} deg, "
                   f"IAE rel diff {rows[-1]['iae_rel_diff']:+.2e}, {substeps:.1f} substeps/step")
     base = SolverParams()
     sensitivity = []

@@ -108,3 +108,27 @@ def bundle_volume(params: SystemParams, angle: float) -> tuple[float, float]:
     xb = arm.bundle_offset_m + arm.lever_m * angle
     args = (mu.rest_length_m, mu.rest_radius_m, mu.a, mu.b)
     return volume(xb, *args), active_area(xb, *args)
+
+
+def random_direct_episode(valve: str, seed: int, steps: int, **env_kwargs):
+    """(packed plant, initial state, valve commands, the env's angles) of a direct-mode random-action episode.
+
+    The actions are uniform on the action space (``default_rng(1000 + seed)``), the commands the ones the env
+    sent its valves, so replaying them through an integrator from the initial state repeats the episode open loop.
+    """
+    import gymnasium as gym
+
+    env = gym.make(ENV_IDS[valve], action_mode="direct", **env_kwargs)
+    env.reset(seed=seed)
+    base = env.unwrapped
+    y0, packed = base._y.copy(), base._p_plant.copy()
+    rng = np.random.default_rng(1000 + seed)
+    commands, angles = [], []
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        commands.append(info["valve_command_v"].copy())
+        angles.append(info["angle_rad"])
+        if terminated or truncated:
+            break
+    return packed, y0, commands, np.asarray(angles)
+

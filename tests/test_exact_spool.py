@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import random_direct_episode
 
-import orv_gym
 from orv_gym.integrate import fast
 from orv_gym.integrate.fast import FastIntegrator
 from orv_gym.integrate.reference import ReferenceIntegrator
@@ -26,23 +25,6 @@ from orv_gym.simulation import simulate_arm
 
 METHOD = "exact_spool"
 RANDOM_STEPS = 120
-
-
-def _random_episode(valve: str, seed: int, steps: int, **env_kwargs):
-    """Plant, initial state, the valve commands and the env's angles of a direct-mode random-action episode."""
-    env = gym.make(orv_gym.ENV_IDS[valve], action_mode="direct", **env_kwargs)
-    env.reset(seed=seed)
-    base = env.unwrapped
-    y0, packed = base._y.copy(), base._p_plant.copy()
-    rng = np.random.default_rng(1000 + seed)
-    commands, angles = [], []
-    for _ in range(steps):
-        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
-        commands.append(info["valve_command_v"].copy())
-        angles.append(info["angle_rad"])
-        if terminated or truncated:
-            break
-    return packed, y0, commands, np.asarray(angles)
 
 
 def _replay(integ, y0, commands, dt=1e-3):
@@ -110,7 +92,7 @@ def test_next_port_edge():
 
 @pytest.mark.parametrize("valve", ["orv", "mvs"])
 def test_random_actions_angle_close_to_the_reference(valve):
-    packed, y0, commands, env_angles = _random_episode(valve, 0, RANDOM_STEPS, solver_method=METHOD)
+    packed, y0, commands, env_angles = random_direct_episode(valve, 0, RANDOM_STEPS, solver_method=METHOD)
     sp = SolverParams(method=METHOD)
     states, _ = _replay(FastIntegrator(packed, sp.substeps, sp.tolerance, method=METHOD), y0, commands)
     assert np.array_equal(states[:, 0], env_angles)  # the env's solver_method runs this very integrator
@@ -122,7 +104,7 @@ def test_random_actions_angle_close_to_the_reference(valve):
 
 @pytest.mark.parametrize("valve", ["orv", "mvs"])
 def test_fluid_is_conserved_under_random_actions(valve):
-    packed, y0, commands, _ = _random_episode(valve, 1, RANDOM_STEPS)
+    packed, y0, commands, _ = random_direct_episode(valve, 1, RANDOM_STEPS)
     n = int(packed[L.P_N_UNITS])
     states, quads = _replay(FastIntegrator(packed, 4, 1.0, method=METHOD), y0, commands)
     # sum(m) - V_supply + V_vent and V_gas - V_supply + V_pump - V_relief are invariants of the model
@@ -152,7 +134,7 @@ def test_smooth_commands_agree_and_conserve(valve):
 
 
 def test_same_inputs_give_bit_identical_runs():
-    packed, y0, commands, _ = _random_episode("mvs", 2, 60)
+    packed, y0, commands, _ = random_direct_episode("mvs", 2, 60)
     a = _replay(FastIntegrator(packed, 4, 1.0, method=METHOD), y0, commands)
     b = _replay(FastIntegrator(packed, 4, 1.0, method=METHOD), y0, commands)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import random_direct_episode
 
 from orv_gym.params import SolverParams, preset
 from orv_gym.simulation import ArmTask, simulate_arm
@@ -113,33 +114,13 @@ def test_reference_path_conserves_fluid_tightly(pair):
 RANDOM_STEPS = 120
 
 
-def _random_commands(valve, seed, steps):
-    import gymnasium as gym
-
-    import orv_gym  # noqa: F401
-
-    env = gym.make({"orv": "orv_gym/ORVArm-v0", "mvs": "orv_gym/MVSArm-v0"}[valve], action_mode="direct")
-    env.reset(seed=seed)
-    base = env.unwrapped
-    y0, packed = base._y.copy(), base._p_plant.copy()
-    rng = np.random.default_rng(1000 + seed)
-    commands, angles = [], []
-    for _ in range(steps):
-        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
-        commands.append(info["valve_command_v"].copy())
-        angles.append(info["angle_rad"])
-        if terminated or truncated:
-            break
-    return packed, y0, commands, np.asarray(angles)
-
-
 @pytest.mark.parametrize("valve", ["orv", "mvs"])
 def test_random_actions_angle_within_a_degree_of_the_reference(valve):
     from orv_gym.integrate.fast import FastIntegrator
     from orv_gym.integrate.reference import ReferenceIntegrator
     from orv_gym.model import layout as L
 
-    packed, y0, commands, env_angles = _random_commands(valve, 0, RANDOM_STEPS)
+    packed, y0, commands, env_angles = random_direct_episode(valve, 0, RANDOM_STEPS)
     sp = SolverParams()
     runs = {}
     for name, integ in (("fast", FastIntegrator(packed, sp.substeps, sp.tolerance)),

@@ -484,6 +484,43 @@ def spool_advance(state, u, H, p, sc, h_sp, sw):
 
 
 @njit(cache=True)
+def _known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s):
+    """The two ROS2 stages of a substep with the spools a known input (their states at t + h in ``sp``).
+
+    ROS2 for the system augmented by time: the spool stage derivatives are
+    their rates at t (k1) and minus them (k2), the second stage sees the
+    spools at t + h. Leaves the unfiltered error estimate, spools zeroed, in
+    ``ystage``; ``f0`` and the factored W of the substep's start are inputs.
+    """
+    N = y.shape[0]
+    for r in range(N):
+        k1[r] = f0[r]
+    _solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, True)
+    for r in range(N):
+        ystage[r] = y[r] + h * k1[r]
+    _put_spools(ystage, sp, i_s, ns)
+    evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
+    for r in range(N):
+        k2[r] -= 2.0 * k1[r]
+    for r in range(i_s, i_s + 3 * ns):
+        k2[r] = -f0[r]
+    _solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, True)
+    for r in range(N):
+        ystage[r] = 0.5 * h * (k1[r] + k2[r])
+    for r in range(i_s, i_s + 3 * ns):
+        ystage[r] = 0.0
+
+
+@njit(cache=True)
+def _put_spools(y, sp, i_s, ns):
+    """Spool states (s, s', h per spool, in ``sp``) into the state vector's spool blocks."""
+    for j in range(ns):
+        y[i_s + j] = sp[3 * j]
+        y[i_s + ns + j] = sp[3 * j + 1]
+        y[i_s + 2 * ns + j] = sp[3 * j + 2]
+
+
+@njit(cache=True)
 def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """:func:`advance` with the spools integrated apart and fed to ROS2 as a known input.
 
@@ -546,25 +583,7 @@ def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
             sp[3 * j] = spst[0]
             sp[3 * j + 1] = spst[1]
             sp[3 * j + 2] = spst[2]
-        for r in range(N):
-            k1[r] = f0[r]
-        _solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, True)
-        for r in range(N):
-            ystage[r] = y[r] + h * k1[r]
-        for j in range(ns):
-            ystage[i_s + j] = sp[3 * j]
-            ystage[i_s + ns + j] = sp[3 * j + 1]
-            ystage[i_s + 2 * ns + j] = sp[3 * j + 2]
-        evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
-        for r in range(N):
-            k2[r] -= 2.0 * k1[r]
-        for r in range(i_s, i_s + 3 * ns):
-            k2[r] = -f0[r]
-        _solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, True)
-        for r in range(N):
-            ystage[r] = 0.5 * h * (k1[r] + k2[r])
-        for r in range(i_s, i_s + 3 * ns):
-            ystage[r] = 0.0
+        _known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s)
         _solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp, True)
         err = _error_norm(y, ystage, p, scale, n)
         if err > 1.0 and h > h_min:
@@ -573,10 +592,8 @@ def advance_known_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
         if st > status:
             status = st
         _advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
+        _put_spools(y, sp, i_s, ns)
         for j in range(ns):
-            y[i_s + j] = sp[3 * j]
-            y[i_s + ns + j] = sp[3 * j + 1]
-            y[i_s + 2 * ns + j] = sp[3 * j + 2]
             h_sp[j] = h_try[j]
         project_on_stops(y, p)
         t += h
@@ -889,25 +906,7 @@ def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
                 _spool_at(y, u[j], h, p, sc[3 * j:3 * j + 3], sw, j, ns, i_s, sp[3 * j:3 * j + 3])
         st = evaluate(y, u, p, f0, g0, jac, True, h, work)
         _factor_w(jac, h, n, ns, wrr, piv, wss)
-        for r in range(N):
-            k1[r] = f0[r]
-        _solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, True)
-        for r in range(N):
-            ystage[r] = y[r] + h * k1[r]
-        for j in range(ns):
-            ystage[i_s + j] = sp[3 * j]
-            ystage[i_s + ns + j] = sp[3 * j + 1]
-            ystage[i_s + 2 * ns + j] = sp[3 * j + 2]
-        evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
-        for r in range(N):
-            k2[r] -= 2.0 * k1[r]
-        for r in range(i_s, i_s + 3 * ns):
-            k2[r] = -f0[r]
-        _solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, True)
-        for r in range(N):
-            ystage[r] = 0.5 * h * (k1[r] + k2[r])
-        for r in range(i_s, i_s + 3 * ns):
-            ystage[r] = 0.0
+        _known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s)
         err = _error_norm_volumes(ystage, scale, n, i_s, ns)
         if err > 1.0 and h > h_min:
             h_ctrl = max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
@@ -915,10 +914,7 @@ def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
         if st > status:
             status = st
         _advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
-        for j in range(ns):
-            y[i_s + j] = sp[3 * j]
-            y[i_s + ns + j] = sp[3 * j + 1]
-            y[i_s + 2 * ns + j] = sp[3 * j + 2]
+        _put_spools(y, sp, i_s, ns)
         project_on_stops(y, p)
         t += h
         steps += 1
