@@ -3,14 +3,21 @@
 Importing the package registers the Gymnasium environments
 ``orv_gym/ORVArm-vN`` and ``orv_gym/MVSArm-vN`` for every dynamics version
 of :mod:`orv_gym.versions`; :data:`ENV_IDS` (valve -> env id) names the
-latest, :data:`ENV_IDS_BY_VERSION` every one.
+latest, :data:`ENV_IDS_BY_VERSION` every one. :data:`__version__` is the
+installed package's version, the one ``pyproject.toml`` declares.
 """
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _installed_version
 
 from gymnasium.envs.registration import register, registry
 
 from .versions import LATEST_VERSION, VERSIONS, env_id
 
-__version__ = "0.1.0"
+try:
+    __version__ = _installed_version("orv_gym")  # single source: pyproject.toml's [project] version
+except PackageNotFoundError:  # imported from a checkout that was never installed
+    __version__ = "0+unknown"
 
 DEFAULT_EPISODE_STEPS = 500  # the study's 0.5 s rise at the default 1 ms agent period
 VALVES = ("orv", "mvs")

@@ -357,3 +357,94 @@ def plot_kth_search(trials: Sequence[dict], path: str | Path, title: str) -> boo
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     return True
+
+
+# ---------------------------------------------------------------------------
+# the README's headline (orv_gym.evaluation.headline)
+
+
+def plot_headline_reference(trajectories: Sequence[dict], path: str | Path) -> None:
+    """The reference case per valve (columns): angle against the reference, and the tracking error, per policy."""
+    valves = [v for v in VALVES if any(t["valve"] == v for t in trajectories)]
+    fig, axes = _figure(2, len(valves), figsize=(5.2 * len(valves), 5.6), sharex=True, squeeze=False)
+    for j, valve in enumerate(valves):
+        mine = [t for t in trajectories if t["valve"] == valve]
+        top, bottom = axes[0][j], axes[1][j]
+        top.plot(mine[0]["time"], np.degrees(mine[0]["reference"]), "k--", lw=1.2, label="reference")
+        for i, tr in enumerate(mine):
+            label = tr["policy"].replace("baseline:kth=", "baseline, k_th = ")
+            top.plot(tr["time"], np.degrees(tr["angle"]), color=f"C{i}", lw=1.3, label=label)
+            bottom.plot(tr["time"], np.degrees(tr["reference"] - tr["angle"]), color=f"C{i}", lw=1.3)
+        c = mine[0]["condition"]
+        top.set_title(f"{valve.upper()}: {c.dtheta_deg:g} deg rise, {c.mass_kg:g} kg, {c.period_s:g} s")
+        top.legend(fontsize=8, loc="lower right")
+        bottom.axhline(0, color="0.6", lw=0.8)
+        bottom.set_xlabel("time (s)")
+        if j == 0:
+            top.set_ylabel("arm angle (deg)")
+            bottom.set_ylabel("error: reference - angle (deg)")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+
+
+def _condition_means(rows: Sequence[dict], policy: str, valve: str) -> tuple[float, float] | None:
+    """(mean IAE, mean efficiency) of one policy on one valve over its rows (efficiency where defined)."""
+    mine = [r for r in rows if r["policy"] == policy and r["valve"] == valve and r["iae"] is not None]
+    eff = mean_of(r["efficiency"] for r in mine)
+    if not mine or eff is None:
+        return None
+    return float(np.mean([r["iae"] for r in mine])), float(eff)
+
+
+def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> None:
+    """Mean IAE against mean efficiency per valve: the baseline at every k_th in ``rows``, every learned seed.
+
+    ``rows``: an evaluation's results (one per policy, valve and condition); ``over_seeds``: its
+    over_seeds.json, which groups the seeds (the median seed drawn larger). All means are over the
+    same conditions, the evaluation's.
+    """
+    valves = [v for v in VALVES if any(r["valve"] == v for r in rows)]
+    fig, axes = _figure(1, len(valves), figsize=(5.6 * len(valves), 4.6), squeeze=False)
+    for j, valve in enumerate(valves):
+        ax = axes[0][j]
+        base = sorted({(r["kth"], r["policy"]) for r in rows if r["kind"] == "baseline" and r["valve"] == valve})
+        points = [(kth, _condition_means(rows, policy, valve)) for kth, policy in base]
+        points = [(kth, p) for kth, p in points if p is not None]
+        if points:
+            ax.plot([p[0] for _, p in points], [p[1] for _, p in points], "o-", color="k", ms=5, lw=1.0,
+                    label="baseline at each evaluated k_th")
+            labels: list[tuple[float, float, list[str]]] = []  # points closer than ~3 % share one label
+            for kth, (iae, eff) in points:
+                near = next((lab for lab in labels if abs(math.log(iae / lab[0])) < 0.03
+                             and abs(eff - lab[1]) < 0.01), None)
+                if near is None:
+                    labels.append((iae, eff, [f"{kth:g}"]))
+                else:
+                    near[2].append(f"{kth:g}")
+            for iae, eff, kths in labels:
+                ax.annotate("k_th " + ", ".join(kths), (iae, eff), textcoords="offset points", xytext=(5, -10),
+                            fontsize=7)
+        groups = [g for g in over_seeds["groups"] if g["valve"] == valve]
+        for i, g in enumerate(groups):
+            seeds = [(s, _condition_means(rows, s["policy"], valve)) for s in g["per_seed"]]
+            seeds = [(s, p) for s, p in seeds if p is not None]
+            if not seeds:
+                continue
+            ax.scatter([p[0] for _, p in seeds], [p[1] for _, p in seeds], s=18, color=f"C{i % 10}", alpha=0.8,
+                       label=f"{g['group']} ({len(seeds)} seeds; large: median seed)")
+            median = [p for s, p in seeds if s["seed"] == g["median_seed"]]
+            if median:
+                ax.scatter([median[0][0]], [median[0][1]], s=80, color=f"C{i % 10}", edgecolor="k", zorder=3)
+        ax.set_xscale("log")
+        from matplotlib.ticker import NullFormatter
+
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("mean IAE over the conditions (rad s)")
+        ax.set_ylabel("mean efficiency")
+        ax.set_title(f"{valve.upper()}: tracking against efficiency")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=6.5, loc="best")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)

@@ -1,4 +1,4 @@
-"""Gymnasium environments: ORVArm-v0 and MVSArm-v0 (their info keys and code tables: ``envs/info.py``)."""
+"""Gymnasium environments: ORVArm and MVSArm, every version (their info keys and code tables: ``envs/info.py``)."""
 
 from .info import INFO_KEYS, MUSCLE_FAULT_KINDS, STATUS_NAMES, status_name
 from .mvs_arm import MVSArmEnv

@@ -1,4 +1,10 @@
-"""The documentation shared by both environments' docstrings (kept in one place)."""
+"""The documentation shared by both environments' docstrings (kept in one place).
+
+The docstrings are Markdown, in Gymnasium's style; the documentation site renders them as the environments'
+reference pages (``docs/environments/``), so what ``help(orv_gym.envs.ORVArmEnv)`` says is what the site says.
+"""
+
+from ..versions import LATEST_VERSION, VERSIONS, env_id
 
 COMMON = """
     ## Description
@@ -87,7 +93,7 @@ COMMON = """
 
     ## Arguments
 
-    `gym.make("orv_gym/ORVArm-v0", **kwargs)` / `"orv_gym/MVSArm-v0"`, keyword arguments:
+    `gym.make("@ORV_ID@", **kwargs)` / `"@MVS_ID@"`, keyword arguments:
 
     * `units` (2): number of muscles, 2..16.
     * `preset_name` ("default"), `overrides` (dict of dotted parameter names, e.g.
@@ -187,8 +193,23 @@ COMMON = """
     Gymnasium's own `SyncVectorEnv` / `AsyncVectorEnv` batch an `np.bool_` into
     an object array (they type arrays for `np.number`s only); TorchRL stacks
     those into bool tensors.
-
-    ## Version History
-
-    * v0: initial release.
 """
+
+
+def version_history() -> str:
+    """The Version History section: one line per registered version (orv_gym.versions), latest last."""
+    lines = ["", "    ## Version History", "",
+             "    Every version stays registered unchanged; what each one changed is in `CHANGELOG.md`.", ""]
+    for name, version in VERSIONS.items():
+        latest = " (the latest, the env classes' default)" if name == LATEST_VERSION else ""
+        lines.append(f"    * {name}{latest}: {version.summary}.")
+    return "\n".join(lines) + "\n"
+
+
+def env_docstring(intro: str) -> str:
+    """An env class's docstring: its own ``intro`` (title and valve), the shared sections, the version history."""
+    ids = {"@ORV_ID@": env_id("orv"), "@MVS_ID@": env_id("mvs")}
+    text = intro + COMMON + version_history()
+    for token, value in ids.items():
+        text = text.replace(token, value)
+    return text

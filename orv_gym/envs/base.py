@@ -1,4 +1,4 @@
-"""Shared machinery of ORVArm-v0 and MVSArm-v0 (the docstrings live in orv_arm.py / mvs_arm.py)."""
+"""Shared machinery of the ORVArm and MVSArm envs (the docstrings live in orv_arm.py / mvs_arm.py and _docs.py)."""
 
 from __future__ import annotations
 

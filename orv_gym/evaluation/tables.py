@@ -204,3 +204,28 @@ def experiment_section(rows: Sequence[dict], title: str, description: str, refer
     if not rows:
         return ""
     return "\n".join(["", f"## {title}", "", description, "", averaged_table(rows, references), ""]) + "\n"
+
+
+def scenario_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, str]]) -> str:
+    """Mean IAE / mean efficiency of chosen policies (columns) in every experiment of ``rows`` (rows of the table).
+
+    ``columns``: (header, policy label, valve). An experiment is ``grid`` (the nominal plant),
+    ``randomized`` or ``faults:<scenario>``; a cell adds the count of roll-outs that ended early,
+    and a policy an experiment did not run is ``-``.
+    """
+    names = {"grid": "nominal", "randomized": "randomized plants"}
+    experiments = sorted({r["experiment"] for r in rows}, key=lambda e: (e != "grid", e != "randomized", e))
+    body = []
+    for experiment in experiments:
+        sel = [r for r in rows if r["experiment"] == experiment]
+        means = {(a["policy"], a["valve"]): a for a in averaged(sel)}
+        line = [names.get(experiment, f"`{experiment.removeprefix('faults:')}`")]
+        for _, policy, valve in columns:
+            a = means.get((policy, valve))
+            if a is None:
+                line.append("-")
+                continue
+            cell = f"{fmt(a['mean_iae'], '.2g')} / {fmt(a['mean_efficiency'], '.3f')}"
+            line.append(cell + (f" / **{a['failures']} failed**" if a["failures"] else ""))
+        body.append(line)
+    return markdown_table(["scenario", *(c[0] for c in columns)], body)

@@ -1,0 +1,224 @@
+"""The README's headline: its figures and its results table, made from the result files and the shipped models.
+
+``python -m orv_gym.evaluation.headline`` (from a checkout) reads the
+learned-control evaluation (``docs/results/learned``: ``over_seeds.json``,
+``results.csv``) and the shipped models (``agents/models``) and writes
+
+* ``docs/figures/headline_reference.png``: the reference case on both valves,
+  the reference baseline of each valve against the median seed of its learned
+  ``k_th`` schedule (rolled out here, through the same roll-out as
+  ``evaluate.py``);
+* ``docs/figures/headline_tradeoff.png``: mean IAE against mean efficiency on
+  the evaluation's conditions, for the baseline at every ``k_th`` the
+  evaluation holds and for every seed of every learned group;
+* the README's results table (between its ``headline-results`` markers), the
+  table :func:`results_table` makes from ``over_seeds.json``, which the
+  documentation's learned-control page shows too.
+
+``--table-only`` rewrites the README's table and leaves the figures (no
+roll-outs); ``--check`` writes nothing and exits 1 if the README's table is
+not the one the result files give (the tests check the same). Rerun this after
+``agents/evaluate_learned.sh`` has rewritten the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..atomic_files import atomic_write_text
+from ..text import fmt
+from .conditions import Condition, EvaluationError, make_grid
+
+README_START = "<!-- headline-results:start (python -m orv_gym.evaluation.headline) -->"
+README_END = "<!-- headline-results:end -->"
+# the groups whose median seeds the reference-case figure shows, one per valve
+FIGURE_GROUPS = ("orv_threshold", "mvs_threshold")
+
+# a seeds root's name -> what the policy is (its valve is a column of its own)
+_KINDS = (
+    ("threshold", "learned `k_th` schedule (threshold mode)"),
+    ("residual", "residual on the baseline"),
+    ("direct", "direct (no baseline)"),
+)
+_VARIANTS = (("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"))
+
+
+def policy_name(group: str) -> str:
+    """A seeds root's name in words: ``mvs_threshold_1m`` -> ``learned `k_th` schedule (threshold mode), ...``."""
+    name = next((words for key, words in _KINDS if f"_{key}" in group), group)
+    extras = [words for key, words in _VARIANTS if group.endswith(key) or f"{key}_" in group]
+    return ", ".join([name, *extras])
+
+
+def _ci(low_high: Sequence[float], spec: str) -> str:
+    return f"[{fmt(low_high[0], spec)}, {fmt(low_high[1], spec)}]"
+
+
+def trained_env_ids(over_seeds: Mapping[str, Any], models: Path) -> dict[str, str]:
+    """Each group's training env id, from its seeds root's ``seeds.json`` under ``models`` (if it has one)."""
+    out = {}
+    for g in over_seeds["groups"]:
+        manifest = models / g["group"] / "seeds.json"
+        if manifest.is_file():
+            env = json.loads(manifest.read_text()).get("train_args", {}).get("env")
+            if env:
+                out[g["group"]] = str(env)
+    return out
+
+
+def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
+                  env_ids: Mapping[str, str] | None = None) -> str:
+    """The learned-control results as one Markdown table, one row per seeds root in ``over_seeds.json``.
+
+    IAE over the reference baseline's (the valve's best fixed ``k_th``, the
+    ``reference`` of each group), efficiency minus the reference's, both as the
+    IQM over the seeds with its 95 % bootstrap CI; the worst condition for the
+    median over the seeds and for the worst seed. Groups whose name contains
+    one of ``exclude`` are left out. ``env_ids`` (group -> the env id it was
+    trained on, :func:`trained_env_ids`) adds the env column.
+    """
+    env_ids = dict(env_ids or {})
+    header = ("policy (PPO)", "env" if env_ids else "valve", "seeds", "reference", "IAE / reference: IQM [95 % CI]",
+              "efficiency - reference: IQM [95 % CI]", "worst condition: median seed / worst seed", "failures")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for g in over_seeds["groups"]:
+        if any(part in g["group"] for part in exclude):
+            continue
+        reference = str(g["reference"]).replace("baseline:kth=", "baseline, `k_th` = ")
+        env = f"`{env_ids[g['group']].removeprefix('orv_gym/')}`" if g["group"] in env_ids else g["valve"].upper()
+        cells = (
+            policy_name(g["group"]), env, str(len(g["seeds"])), reference,
+            f"{fmt(g['iae_ratio_iqm'], '.3f')} {_ci(g['iae_ratio_ci95'], '.3f')}",
+            f"{fmt(g['efficiency_diff_iqm'], '+.4f')} {_ci(g['efficiency_diff_ci95'], '+.4f')}",
+            f"{fmt(g['worst_condition_ratio'], '.2f')} x / {fmt(g['worst_seed_condition_ratio'], '.2f')} x",
+            str(g["failures"]),
+        )
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:
+    """The README's generated results block, markers included (the randomized-plant policies are on the docs)."""
+    table = results_table(over_seeds, exclude=("_robust",), env_ids=trained_env_ids(over_seeds, models))
+    return "\n".join([README_START, table, README_END])
+
+
+def replace_readme_block(readme: str, block: str) -> str:
+    """``readme`` with its headline-results block replaced by ``block``; EvaluationError if it has none."""
+    start, end = readme.find(README_START), readme.find(README_END)
+    if start < 0 or end < start:
+        raise EvaluationError(f"the README has no results block ({README_START} ... {README_END})")
+    return readme[:start] + block + readme[end + len(README_END):]
+
+
+def read_result_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of an evaluation's ``results.csv``: numbers as floats, empty cells as None, text as text."""
+    if not path.is_file():
+        raise EvaluationError(f"no evaluation results at {str(path)!r} (written by evaluate.py --out)")
+    text_columns = {"policy", "kind", "valve", "controller", "action_mode", "experiment", "status", "source",
+                    "recruit_angles_deg"}
+    rows = []
+    with path.open(newline="") as handle:
+        for r in csv.DictReader(handle):
+            rows.append({key: value if key in text_columns else (float(value) if value else None)
+                         for key, value in r.items()})
+    return rows
+
+
+def read_over_seeds(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise EvaluationError(f"no over-seeds statistics at {str(path)!r} (written by evaluate.py with seeds roots)")
+    data = json.loads(path.read_text())
+    if "groups" not in data:
+        raise EvaluationError(f"{str(path)!r} has no 'groups': not an over_seeds.json")
+    return data
+
+
+def reference_trajectories(over_seeds: Mapping[str, Any], models: Path,
+                           groups: Sequence[str] = FIGURE_GROUPS) -> list[dict[str, Any]]:
+    """The reference case rolled out for each group's reference baseline and median seed (both on its env version)."""
+    from dataclasses import replace
+
+    from .jobs import Job, run_job
+    from .policies import parse_policy
+
+    condition: Condition = make_grid("reference")[0]
+    by_name = {g["group"]: g for g in over_seeds["groups"]}
+    trajectories: list[dict[str, Any]] = []
+    for name in groups:
+        if name not in by_name:
+            raise EvaluationError(f"over_seeds.json has no group {name!r}; it has {sorted(by_name)}")
+        group = by_name[name]
+        learned = parse_policy(str(models / group["median_seed_policy"] / "model.zip"))
+        learned = replace(learned, label=f"learned k_th schedule (seed {group['median_seed']})")
+        baseline = parse_policy(str(group["reference"]))
+        baseline = replace(baseline, version=learned.env_version)
+        for spec in (baseline, learned):
+            job = Job(spec, group["valve"], (condition,), trajectories_for=(condition,))
+            trajectories += run_job(job).trajectories
+    return trajectories
+
+
+def write_headline(results: Path, models: Path, figures: Path | None, readme: Path | None) -> list[Path]:
+    """Both figures (unless ``figures`` is None) and the README's table (atomic writes); returns the paths written."""
+    from ..plotting import plot_headline_reference, plot_tradeoff
+
+    over_seeds = read_over_seeds(results / "over_seeds.json")
+    written = []
+    if figures is not None:
+        rows = read_result_rows(results / "results.csv")
+        written += [figures / "headline_reference.png", figures / "headline_tradeoff.png"]
+        plot_headline_reference(reference_trajectories(over_seeds, models), written[0])
+        plot_tradeoff(rows, over_seeds, written[1])
+    if readme is not None:
+        atomic_write_text(readme, replace_readme_block(readme.read_text(), readme_block(over_seeds, models)))
+        written.append(readme)
+    return written
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m orv_gym.evaluation.headline",
+        description="The README's headline figures and results table, from the learned-control results and the "
+                    "shipped models.",
+    )
+    parser.add_argument("--results", type=Path, default=Path("docs/results/learned"),
+                        help="the learned-control evaluation's folder (over_seeds.json, results.csv)")
+    parser.add_argument("--models", type=Path, default=Path("agents/models"),
+                        help="the folder the seeds roots of over_seeds.json are in")
+    parser.add_argument("--figures", type=Path, default=Path("docs/figures"), help="where the figures go")
+    parser.add_argument("--readme", type=Path, default=Path("README.md"), help="the README whose table is replaced")
+    parser.add_argument("--table-only", action="store_true",
+                        help="rewrite the README's table only (no roll-outs, the figures stay as they are)")
+    parser.add_argument("--check", action="store_true",
+                        help="write nothing; exit 1 if the README's table differs from the result files'")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.check:
+            block = readme_block(read_over_seeds(args.results / "over_seeds.json"), args.models)
+            if block not in args.readme.read_text():
+                print(f"{args.readme}: the results table is not the one {args.results / 'over_seeds.json'} gives; "
+                      "rerun python -m orv_gym.evaluation.headline", file=sys.stderr)
+                return 1
+            return 0
+        figures = None if args.table_only else args.figures
+        for path in write_headline(args.results, args.models, figures, args.readme):
+            print(f"wrote {path}")
+    except (EvaluationError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
