@@ -46,8 +46,20 @@ nitpick_ignore_regex = [
                r"tqdm|yaml|numba|argparse|pathlib|collections|concurrent|multiprocessing|typing|types|dataclasses|"
                r"enum|os|io|subprocess|contextlib)(\..*)?"),
     (r"py:class", r"(Path|Figure|Axes|ArrayLike|NDArray|Callable|Sequence|Mapping|Iterable|Iterator|"
-                  r"MutableMapping|Any|Generator|Namespace|ArgumentParser|Actor|VecEnv|BaseAlgorithm|"
-                  r"BaseCallback|Env|Box|VectorEnv|Space|ndarray|dtype|generic)"),
+                  r"MutableMapping|Any|Generator|Namespace|ArgumentParser|VecEnv|BaseAlgorithm|BaseCallback|"
+                  r"Env|Box|VectorEnv|Space|AutoresetMode|ndarray|dtype|generic)"),
+    # the numba-compiled physics and kernels are not in the API reference (docs/model.md says what they compute)
+    (r"py:.*", r"orv_gym\.(model\.(muscle|valves|arm|power_unit|system|initial)|integrate\.fast|envs\.kernel)"
+               r"(\..*)?"),
+    # the env's run-time buffers are internal
+    (r"py:.*", r"orv_gym\.envs\.buffers(\..*)?"),
+    # private helpers named in docstrings are not documented (autodoc leaves out _names)
+    (r"py:.*", r"(.*\.)?_[a-z].*"),
+    # dataclass signatures keep their fields' annotations as strings (from __future__ import annotations), which
+    # Sphinx splits at the commas inside brackets: 'tuple[Condition, ...]' -> "'tuple[Condition"
+    (r"py:class", r"'.*|(tuple|dict|list)\[.*"),
+    # Gymnasium's own attributes of an env, named in the envs' docstrings
+    (r"py:attr", r"(np_random|np_random_seed|observation_space|action_space|render_mode|env|unwrapped)"),
 ]
 
 myst_enable_extensions = ["colon_fence", "deflist", "dollarmath", "attrs_inline"]
@@ -55,8 +67,10 @@ myst_enable_extensions = ["colon_fence", "deflist", "dollarmath", "attrs_inline"
 myst_heading_anchors = 4
 
 autodoc_member_order = "bysource"
-autodoc_typehints = "description"
-autodoc_default_options = {"members": True, "show-inheritance": False}
+autodoc_typehints = "signature"
+# the envs' reset/step/render would otherwise show Gymnasium's docstrings (Google style, not ours)
+autodoc_inherit_docstrings = False
+autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": False}
 
 html_theme = "furo"
 html_title = f"orv_gym {release}"

@@ -3,7 +3,7 @@
 Importing the package registers the Gymnasium environments
 ``orv_gym/ORVArm-vN`` and ``orv_gym/MVSArm-vN`` for every dynamics version
 of :mod:`orv_gym.versions`; :data:`ENV_IDS` (valve -> env id) names the
-latest, :data:`ENV_IDS_BY_VERSION` every one. :data:`__version__` is the
+latest, :data:`ENV_IDS_BY_VERSION` every one. ``__version__`` is the
 installed package's version, the one ``pyproject.toml`` declares.
 """
 
@@ -21,7 +21,9 @@ except PackageNotFoundError:  # imported from a checkout that was never installe
 
 DEFAULT_EPISODE_STEPS = 500  # the study's 0.5 s rise at the default 1 ms agent period
 VALVES = ("orv", "mvs")
+#: env version -> valve -> the registered env id, every version
 ENV_IDS_BY_VERSION = {version: {valve: env_id(valve, version) for valve in VALVES} for version in VERSIONS}
+#: valve -> the latest registered env id
 ENV_IDS = ENV_IDS_BY_VERSION[LATEST_VERSION]  # valve -> the latest registered env id
 
 for _version, _ids in ENV_IDS_BY_VERSION.items():

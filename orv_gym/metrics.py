@@ -21,7 +21,7 @@ def _window(time: np.ndarray, t_end: float) -> np.ndarray:
 
 
 def iae(time: np.ndarray, reference: np.ndarray, angle: np.ndarray, t_end: float) -> float:
-    """Integral of |theta_ref - theta| over [0, t_end] (rad s)."""
+    """Integral of ``|theta_ref - theta|`` over [0, t_end] (rad s)."""
     mask = _window(time, t_end)
     err = np.abs(reference[mask] - angle[mask])
     return float(np.trapezoid(err, time[mask]))
@@ -105,7 +105,7 @@ def reslack_count(time, recruitment, pressures, t_end: float) -> int | None:
 
 
 def late_error_deg(time, reference, angle, recruitment, t_end: float) -> float | None:
-    """Largest |theta_ref - theta| (deg) from ``DIP_WINDOW_S`` after the first recruitment to ``t_end``.
+    """Largest ``|theta_ref - theta|`` (deg) from ``DIP_WINDOW_S`` after the first recruitment to ``t_end``.
 
     The error the recruitment leaves behind once its dip window is over; None
     if nothing was recruited or the window is empty.

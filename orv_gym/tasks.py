@@ -99,9 +99,11 @@ GRIDS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 #   nor the fine grid;
 # * training draws tasks uniformly from the benchmark ranges (a continuum, so
 #   it sees no grid point exactly).
+#: the validation task set: 9 (rise deg, tip mass kg) conditions inside the benchmark task
 VALIDATION_CONDITIONS: tuple[tuple[float, float], ...] = tuple(
     (rise, mass) for rise in (23.0, 33.0, 42.0) for mass in (1.5, 1.9, 2.1)
 )
+#: the conditions of the training's periodic evaluation: the validation set
 TRAINING_EVAL_CONDITIONS = VALIDATION_CONDITIONS
 
 

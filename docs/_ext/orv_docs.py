@@ -298,6 +298,37 @@ def env_class_docstring(app: Sphinx, what: str, name: str, obj: Any, options: An
                     f"info keys) is :doc:`{pages[obj.__name__]}`."]
 
 
+def resolve_reexport(app: Sphinx, env: Any, node: Any, contnode: nodes.Node) -> nodes.Node | None:
+    """A Python reference to a name a package re-exports (``orv_gym.evaluation.run_job``, or ``RunConfig`` in
+    ``orv_gym.training``'s docstring) resolves to where the object is defined and documented."""
+    if node.get("refdomain") != "py":
+        return None
+    target = node["reftarget"]
+    candidates = [target]
+    if node.get("py:module") and not target.startswith("orv_gym."):
+        candidates.append(f"{node['py:module']}.{target}")
+    for dotted in candidates:
+        module, _, name = dotted.rpartition(".")
+        if not module.startswith("orv_gym"):
+            continue
+        try:
+            obj = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError, ValueError):
+            continue
+        home = getattr(obj, "__module__", None)
+        qualname = getattr(obj, "__qualname__", name)
+        if not home or f"{home}.{qualname}" == dotted:
+            continue
+        domain = env.get_domain("py")
+        new = node.deepcopy()
+        new["reftarget"] = f"{home}.{qualname}"
+        resolved = domain.resolve_xref(env, node["refdoc"], app.builder, node["reftype"], new["reftarget"], new,
+                                       contnode)
+        if resolved is not None:
+            return resolved
+    return None
+
+
 def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("env-reference", EnvReference)
     app.add_directive("env-versions", EnvVersions)
@@ -308,4 +339,5 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("env-changes", EnvChanges)
     app.add_role("result", ResultRole())
     app.connect("autodoc-process-docstring", env_class_docstring)
+    app.connect("missing-reference", resolve_reexport)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

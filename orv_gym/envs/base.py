@@ -43,7 +43,7 @@ DEFAULT_RENDER_FPS = 50  # frames (one per agent step) per second of video: 20 x
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """reward = -(tracking * |theta_ref - theta| dt + energy * supply energy + failure * terminated)."""
+    """reward = -(tracking * ``|theta_ref - theta|`` dt + energy * supply energy + failure * terminated)."""
 
     tracking_per_rad_s: float = 100.0
     energy_per_j: float = 1.0e-3

@@ -33,11 +33,11 @@ import numpy as np
 from ..model import layout as L
 from ..tasks import ArmTask
 
-# status_code -> name: the model's status codes 0, 1, 2 in order
+#: status_code -> name: the model's status codes 0, 1, 2 in order
 STATUS_NAMES: tuple[str, ...] = tuple(L.STATUS_NAMES[code] for code in range(len(L.STATUS_NAMES)))
-# fault_muscle_kind -> name: 0 when no muscle fault is configured
+#: fault_muscle_kind -> name: 0 when no muscle fault is configured
 MUSCLE_FAULT_KINDS: tuple[str, ...] = ("none", "leak", "burst")
-# randomize kwarg's factor name -> the dotted parameter it multiplies
+#: randomize kwarg's factor name -> the dotted parameter it multiplies
 RANDOMIZABLE = {
     "tip_mass": "arm.tip_mass_kg",
     "precharge_pressure": "power.precharge_pressure_pa",
@@ -45,15 +45,17 @@ RANDOMIZABLE = {
     "nominal_flow": "valve.nominal_flow_m3_s",
 }
 
-# the per-step part, in order
+#: the per-step part, in order
 STEP_KEYS: tuple[str, ...] = (
     "time_s", "angle_rad", "rate_rad_s", "reference_rad", "error_rad", "supply_pressure_pa",
     "muscle_pressures_pa", "spool_m", "valve_command_v", "recruitment_state", "priming", "kth",
     "step_iae_rad_s", "work_j", "energy_in_j", "energy_supply_j", "control_steps", "status_code",
 )
+#: the episode's task, in order
 TASK_KEYS: tuple[str, ...] = ("task_dtheta_deg", "task_mass_kg", "task_period_s", "task_hold_s")
+#: the randomization factors drawn per episode, in order
 RANDOMIZATION_KEYS: tuple[str, ...] = tuple(f"randomization_{name}" for name in RANDOMIZABLE)
-# fault info key -> its value when that fault is not configured (its type is the key's type)
+#: fault info key -> its value when that fault is not configured (its type is the key's type)
 FAULT_NEUTRAL: dict[str, np.generic] = {
     "fault_muscle_unit": np.int64(0),  # the failed unit, 1-based; 0: none
     "fault_muscle_kind": np.int64(0),  # index into MUSCLE_FAULT_KINDS
@@ -67,11 +69,13 @@ FAULT_NEUTRAL: dict[str, np.generic] = {
     "fault_payload_factor": np.float64(1.0),
     "fault_payload_time_s": np.float64(np.inf),  # never
 }
+#: every entry that holds for a whole episode, in order
 EPISODE_KEYS: tuple[str, ...] = TASK_KEYS + RANDOMIZATION_KEYS + tuple(FAULT_NEUTRAL)
 EPISODE_DTYPES: dict[str, np.dtype] = {
     **{key: np.dtype(np.float64) for key in TASK_KEYS + RANDOMIZATION_KEYS},
     **{key: value.dtype for key, value in FAULT_NEUTRAL.items()},
 }
+#: every info, reset and step, has these keys in this order
 INFO_KEYS: tuple[str, ...] = STEP_KEYS + EPISODE_KEYS  # every info, reset and step, has these keys in this order
 
 

@@ -17,7 +17,7 @@ from functools import cached_property
 
 import numpy as np
 
-# name, size ("1", "preview", "units" or "spools"), low, high; in observation order
+#: name, size ("1", "preview", "units" or "spools"), low, high; in observation order
 FIELDS: tuple[tuple[str, str, float, float], ...] = (
     ("reference", "1", -4.0, 4.0),  # reference angle / ANGLE_SCALE
     ("reference_rate", "1", -40.0, 40.0),  # reference rate / RATE_SCALE

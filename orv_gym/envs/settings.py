@@ -26,7 +26,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+#: the env settings a model carries in its action space
 SETTING_KEYS = ("action_mode", "agent_dt", "controller", "kth")
+#: the settings the action space's equality (and so SB3's load check) compares
 EQUALITY_KEYS = ("action_mode", "agent_dt")  # the settings space equality (and so SB3's load check) compares
 BASELINE_MODES = ("residual", "threshold")  # the modes whose actions act on top of the baseline
 

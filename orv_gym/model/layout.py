@@ -106,6 +106,7 @@ SPOOL_PRESCRIBED = 1
 STATUS_OK = 0
 STATUS_STRAIN_OUT_OF_RANGE = 1  # a muscle left its contraction-strain range (the arm dropped out of it)
 STATUS_NON_FINITE = 2  # the state is no longer finite
+#: status code -> its name
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_STRAIN_OUT_OF_RANGE: "muscle_strain_out_of_range",
                 STATUS_NON_FINITE: "non_finite_state"}
 

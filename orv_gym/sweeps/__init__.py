@@ -1,4 +1,4 @@
-"""Sweeps on Ray: multi-seed training, hyperparameter / k_th search, evaluation fan-out (issue 13).
+"""Sweeps on Ray: multi-seed training, hyperparameter / k_th search, evaluation fan-out.
 
 Nothing here imports Ray at import time: ``import orv_gym`` and the local
 paths of ``train.py`` / ``evaluate.py`` stay as light as before. Ray is

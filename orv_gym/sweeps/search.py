@@ -1,7 +1,7 @@
 """Hyperparameter and k_th search with Ray Tune + Optuna: ``python -m orv_gym.sweeps.search`` (or ``sweep.py``).
 
 (About 600 lines: the search's command line, its space parsing, the Tune
-trainables and the outputs stay together, as the one entry point users run.)
+trainables and the outputs stay together, as the one entry point users run.) Examples::
 
     # the baseline's k_th for one valve (24 trials, ASHA stops bad ones after 2 validation conditions)
     python -m orv_gym.sweeps.search --target baseline --valve mvs --param kth=0.5:1.0 --trials 24 --out runs/search

@@ -18,7 +18,7 @@ kept, the others resume from their checkpoints.
 
 After training, each seed's final model (``model.zip``) is rolled out by
 :mod:`orv_gym.evaluation` on the run's evaluation conditions
-(:func:`orv_gym.training.default_eval_conditions`); the summary aggregates
+(:func:`orv_gym.training.config.default_eval_conditions`); the summary aggregates
 those (seeds x conditions) scores in rliable's convention (:mod:`.stats`).
 """
 

@@ -20,6 +20,7 @@ from .config import RunConfig
 
 LATEST_FILE = "latest.json"  # in checkpoints/: the newest complete checkpoint, written last
 TRACKING_FILE = "tracking.json"  # in eval/: IAE and efficiency of every periodic evaluation (learning curves)
+#: an off-policy run's replay buffer: one file, overwritten at every checkpoint
 REPLAY_BUFFER_FILE = "replay_buffer.pkl"  # one file, overwritten: a buffer per checkpoint would fill the disk
 
 

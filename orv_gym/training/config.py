@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 from ..tasks import TRAINING_EVAL_CONDITIONS
 from ..text import one_line
 
-# the shipped defaults, package data of orv_gym: one file per algorithm in the RL Zoo's layout (<algo>.yml)
+#: the shipped defaults, package data of orv_gym: one file per algorithm in the RL Zoo's layout (<algo>.yml)
 HYPERPARAMS_DIR = Path(str(resources.files("orv_gym") / "hyperparams"))
 HYPERPARAMS_FILE = HYPERPARAMS_DIR  # the old name: the folder train.py reads <algo>.yml from by default
 # keys of a hyperparameter entry that are not constructor arguments (the Zoo's names)

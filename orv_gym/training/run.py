@@ -59,6 +59,7 @@ def resolve_config(args: Namespace) -> tuple[type, RunConfig]:
     return cls, config
 
 
+#: torch threads unless --torch-threads says otherwise: one is fastest for these small MLPs
 AUTO_TORCH_THREADS = 1  # the small MLPs here: one thread is fastest (benchmarks/results/bench_threads.json)
 
 
