@@ -405,13 +405,18 @@ def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> N
     over_seeds.json, which groups the seeds (the median seed drawn larger). All means are over the
     same conditions, the evaluation's.
     """
+    from matplotlib.ticker import NullFormatter
+
     valves = [v for v in VALVES if any(r["valve"] == v for r in rows)]
     fig, axes = _figure(1, len(valves), figsize=(5.6 * len(valves), 4.6), squeeze=False)
     for j, valve in enumerate(valves):
         ax = axes[0][j]
         base = sorted({(r["kth"], r["policy"]) for r in rows if r["kind"] == "baseline" and r["valve"] == valve})
-        points = [(kth, _condition_means(rows, policy, valve)) for kth, policy in base]
-        points = [(kth, p) for kth, p in points if p is not None]
+        points: list[tuple[float, tuple[float, float]]] = []
+        for kth, policy in base:
+            means = _condition_means(rows, policy, valve)
+            if means is not None:
+                points.append((kth, means))
         if points:
             ax.plot([p[0] for _, p in points], [p[1] for _, p in points], "o-", color="k", ms=5, lw=1.0,
                     label="baseline at each evaluated k_th")
@@ -428,8 +433,11 @@ def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> N
                             fontsize=7)
         groups = [g for g in over_seeds["groups"] if g["valve"] == valve]
         for i, g in enumerate(groups):
-            seeds = [(s, _condition_means(rows, s["policy"], valve)) for s in g["per_seed"]]
-            seeds = [(s, p) for s, p in seeds if p is not None]
+            seeds: list[tuple[dict, tuple[float, float]]] = []
+            for s in g["per_seed"]:
+                means = _condition_means(rows, s["policy"], valve)
+                if means is not None:
+                    seeds.append((s, means))
             if not seeds:
                 continue
             ax.scatter([p[0] for _, p in seeds], [p[1] for _, p in seeds], s=18, color=f"C{i % 10}", alpha=0.8,
@@ -438,8 +446,6 @@ def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> N
             if median:
                 ax.scatter([median[0][0]], [median[0][1]], s=80, color=f"C{i % 10}", edgecolor="k", zorder=3)
         ax.set_xscale("log")
-        from matplotlib.ticker import NullFormatter
-
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("mean IAE over the conditions (rad s)")
         ax.set_ylabel("mean efficiency")

@@ -267,10 +267,10 @@ def test_make_vec_sync_and_async_take_vector_kwargs_and_wrappers(mode):
         venv.close()
 
 
-def test_env_docstring_and_readme_state_the_make_vec_calls():
+def test_env_docstring_and_docs_state_the_make_vec_calls():
     doc = orv_gym.envs.ORVArmEnv.__doc__
-    readme = (REPO / "README.md").read_text()
-    for text in (doc, readme):
+    page = (REPO / "docs" / "environments.md").read_text()
+    for text in (doc, page):
         assert 'vectorization_mode="sync"' in text and "autoreset_mode=" in text and "vector_kwargs" in text
 
 
@@ -293,7 +293,8 @@ def test_render_fps_is_the_playback_rate_and_is_documented():
         frames.append(env.render())
         done = terminated or truncated
     assert len(frames) == 101 and frames[0].shape == (400, 600, 3)  # 0.5 s: 2.0 s of video at 50 fps
-    assert "render_fps" in orv_gym.envs.ORVArmEnv.__doc__ and "render_fps" in (REPO / "README.md").read_text()
+    assert "render_fps" in orv_gym.envs.ORVArmEnv.__doc__
+    assert "render_fps" in (REPO / "docs" / "environments.md").read_text()
 
 
 # ---------------------------------------------------------------------------- 6. packaging

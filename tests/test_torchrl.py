@@ -100,7 +100,7 @@ def test_gym_env_with_num_envs_reads_every_info_entry(env_id):
     env = torchrl_envs.GymEnv(env_id, num_envs=n, **KWARGS)
     try:
         with pytest.raises(RuntimeError, match="already has an info-dict reader"):
-            env.auto_register_info_dict()  # so the README says set_info_dict_reader() for this one
+            env.auto_register_info_dict()  # so the docs (environments page) say set_info_dict_reader() for this one
         env.set_info_dict_reader()
         torchrl_envs.check_env_specs(env)
         actions = np.random.default_rng(2).uniform(-0.3, 0.3, (STEPS, n, *env.action_spec.shape[1:]))
@@ -133,8 +133,9 @@ def test_gym_wrapper_of_the_batched_env_reads_every_info_entry_across_resets(env
 
 @pytest.mark.slow
 def test_num_envs_under_spawn_with_the_module_prefixed_id():
-    """The README's advice where the main module cannot be re-imported (``python -c``, a notebook): the
-    ``orv_gym:`` prefix makes each spawned process import orv_gym (TorchRL's own start method, ~15 s)."""
+    """The docs' advice (environments page, TorchRL) where the main module cannot be re-imported (``python -c``,
+    a notebook): the ``orv_gym:`` prefix makes each spawned process import orv_gym (TorchRL's own start method,
+    ~15 s)."""
     import subprocess
     import sys
 
