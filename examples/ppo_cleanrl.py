@@ -1,7 +1,7 @@
 """PPO on ORVArm-v1 in one file, in the style of CleanRL's ppo_continuous_action.py, for Gymnasium 1.x.
 
     python examples/ppo_cleanrl.py                                  # residual PPO on the ORV, 200k steps
-    python examples/ppo_cleanrl.py --env-id orv_gym/MVSArm-v0 --total-timesteps 50000
+    python examples/ppo_cleanrl.py --env-id orv_gym/MVSArm-v1 --total-timesteps 50000
     tensorboard --logdir runs/examples
 
 Read it top to bottom: arguments, the vector env (Gymnasium's standard

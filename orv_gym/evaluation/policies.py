@@ -15,9 +15,9 @@ Policy specs (:func:`parse_policy`):
   optionally ``vecnormalize.pkl`` / ``best_vecnormalize.pkl``), or a ``.zip``
   model file inside such a folder. It is evaluated on the valve of its
   ``env_id`` only.
-* an RL Zoo run folder (``logs/sac/orv_gym-ORVArm-v0_1``: the model zip
-  ``orv_gym-ORVArm-v0.zip`` and/or ``best_model.zip``, and the folder
-  ``orv_gym-ORVArm-v0/`` with ``config.yml``, ``args.yml`` and, when
+* an RL Zoo run folder (``logs/sac/orv_gym-ORVArm-v1_1``: the model zip
+  ``orv_gym-ORVArm-v1.zip`` and/or ``best_model.zip``, and the folder
+  ``orv_gym-ORVArm-v1/`` with ``config.yml``, ``args.yml`` and, when
   normalized, ``vecnormalize.pkl``), or a model ``.zip`` in one: its algo and
   env id come from ``args.yml``, its env kwargs from ``config.yml`` (else the
   command line's in ``args.yml``), and it is scored exactly like our own runs.

@@ -1,4 +1,4 @@
-"""Training of Stable-Baselines3 agents on ORVArm-v0 / MVSArm-v0 (the logic behind ``train.py`` / ``orv-train``).
+"""Training of Stable-Baselines3 agents on the ORVArm / MVSArm envs (the logic behind ``train.py`` / ``orv-train``).
 
 ``from orv_gym.training import train, resume`` runs a training from a
 command-line namespace (:func:`orv_gym.cli.train.build_parser`). A run folder
