@@ -70,7 +70,9 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "signature"
 # the envs' reset/step/render would otherwise show Gymnasium's docstrings (Google style, not ours)
 autodoc_inherit_docstrings = False
-autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": False}
+# a module's own members only: names it re-exports (its __all__) are documented where they are defined
+autodoc_default_options = {"members": True, "undoc-members": True, "ignore-module-all": True,
+                           "show-inheritance": False}
 
 html_theme = "furo"
 html_title = f"orv_gym {release}"

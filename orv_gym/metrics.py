@@ -14,9 +14,9 @@ import numpy as np
 
 DIP_WINDOW_S = 0.15
 TAUT_PRESSURE_PA = 1.0e3  # a muscle above this pressure has de-slacked (the dwell ends)
-# Tracking has failed when the arm lags the reference by more than this fraction of the rise at some
-# instant: it is less than halfway to where it should be (docs/model.md section 8). The study says
-# tracking fails at Q_N = 4 l/min; this names what that means in our numbers.
+#: Tracking has failed when the arm lags the reference by more than this fraction of the rise at some
+#: instant: it is less than halfway to where it should be (docs/model.md section 8). The study says
+#: tracking fails at Q_N = 4 l/min; this names what that means in our numbers.
 TRACKING_FAILURE_LAG_FRACTION = 0.5
 
 

@@ -64,9 +64,9 @@ class ArmTask:
 
 REFERENCE_CASE = ArmTask()  # the study's reference case: 20 deg rise from -20 to 0 deg, 2.2 kg, 0.5 s
 
-# Where a rise of the condition grid is placed: the study gives its reference case (-20 -> 0 deg) but not
-# where the grid's larger rises start or end (docs/model.md section 12). Both readings keep the reference
-# case as it is; each names the angle it fixes.
+#: Where a rise of the condition grid is placed: the study gives its reference case (-20 -> 0 deg) but not
+#: where the grid's larger rises start or end (docs/model.md section 12). Both readings keep the reference
+#: case as it is; each names the angle it fixes.
 RISE_PLACEMENTS: dict[str, tuple[str, float]] = {
     "start_at_-20": ("start", -20.0),  # every rise starts where the reference case does (the -v1 envs)
     "end_at_0": ("end", 0.0),  # every rise ends where the reference case does (the -v0 envs)

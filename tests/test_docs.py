@@ -88,7 +88,11 @@ def test_readme_is_short_and_in_the_promised_order():
 
 
 def test_readme_environment_table_is_what_the_envs_are():
-    """Ids, action sizes per mode and observation sizes in the README's table against gym.make."""
+    """Ids, action sizes per mode and observation sizes in the README's table against gym.make; the task ranges."""
+    from orv_gym.versions import LATEST_VERSION
+
+    lo, hi = VERSIONS[LATEST_VERSION].mass_range_kg
+    assert f"{lo:.1f}-{hi:.1f} kg" in README.read_text()
     rows = [line for line in README.read_text().splitlines() if line.startswith("| `orv_gym/")]
     assert [re.match(r"\| `([^`]+)`", r).group(1) for r in rows] == [env_id("orv"), env_id("mvs")]
     for row in rows:

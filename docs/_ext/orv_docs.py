@@ -121,12 +121,14 @@ class EnvVersions(MarkdownDirective):
         from orv_gym.versions import LATEST_VERSION, VERSIONS
 
         self.env.note_dependency(inspect.getsourcefile(importlib.import_module("orv_gym.versions")) or "")
-        rows = ["| version | env ids | plant preset | solver method | what it fixes |", "|---|---|---|---|---|"]
+        rows = ["| version | env ids | plant preset | solver method | rise placement | default tip masses (kg) "
+                "| summary |", "|---|---|---|---|---|---|---|"]
         for name, version in VERSIONS.items():
             ids = ", ".join(f"`{i}`" for i in ENV_IDS_BY_VERSION[name].values())
             latest = " (latest)" if name == LATEST_VERSION else ""
+            masses = "-".join(f"{m:g}" for m in version.mass_range_kg)
             rows.append(f"| {name}{latest} | {ids} | `{version.preset_name}` | `{version.solver_method}` "
-                        f"| {version.summary} |")
+                        f"| `{version.rise_placement}` | {masses} | {version.summary} |")
         return "\n".join(rows)
 
 

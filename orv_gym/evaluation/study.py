@@ -129,10 +129,11 @@ def readings_paragraph(docs: Path) -> list[str]:
                          ", ".join(map(str, held)) or "none",
                          f"{facts['orv']['reslack_count']} / {facts['mvs']['reslack_count']}",
                          f"{facts['grid_reslacks']['orv']} / {facts['grid_reslacks']['mvs']}"))
-    link = _rel_path(READINGS_RESULTS.with_suffix(".md"), docs)
+    # a path, not a link: the table is a file of the checkout, outside the documentation site's pages
+    table = READINGS_RESULTS.with_suffix(".md").relative_to(READINGS_RESULTS.parents[2]).as_posix()
     return ["### Every reading of the ORV's flow", "",
             "Each reading with its own flow coefficient fitted to the ORV's 2 deg dip (docs/model.md §3, §11); "
-            f"`python benchmarks/findings_readings.py`, every number in [its table]({link}).", "",
+            f"`python benchmarks/findings_readings.py`, every number in its table, `{table}`.", "",
             markdown_table(("reading", "placement", "law", "fitted dp_N (MPa)", "findings held",
                             "re-slacks, reference case (ORV / MVS)", "re-slacks, grid (ORV / MVS)"), body), ""]
 
