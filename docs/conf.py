@@ -49,8 +49,8 @@ nitpick_ignore_regex = [
                   r"MutableMapping|Any|Generator|Namespace|ArgumentParser|VecEnv|BaseAlgorithm|BaseCallback|"
                   r"Env|Box|VectorEnv|Space|AutoresetMode|ndarray|dtype|generic)"),
     # the numba-compiled physics and kernels are not in the API reference (docs/model.md says what they compute)
-    (r"py:.*", r"orv_gym\.(model\.(muscle|valves|arm|power_unit|system|initial)|integrate\.fast|envs\.kernel)"
-               r"(\..*)?"),
+    (r"py:.*", r"orv_gym\.(model\.(muscle|valves|arm|power_unit|system|initial)|integrate\.(?!reference\b)\w+|"
+               r"envs\.kernel)(\..*)?"),
     # the env's run-time buffers are internal
     (r"py:.*", r"orv_gym\.envs\.buffers(\..*)?"),
     # private helpers named in docstrings are not documented (autodoc leaves out _names)

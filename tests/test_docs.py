@@ -197,6 +197,36 @@ def _docstrings(module_name: str):
                     yield f"{module_name}.{name}.{attr}", member.__doc__ or ""
 
 
+# modules the API reference leaves out, and why; every other module of orv_gym is on docs/api.md
+NOT_IN_API = {
+    "orv_gym.model": "numba-compiled physics (docs/model.md says what it computes)",
+    "orv_gym.integrate": "numba-compiled integrators (orv_gym.integrate.reference, scipy's, is documented)",
+    "orv_gym.envs.kernel": "the numba-compiled env step",
+    "orv_gym.envs.buffers": "the envs' run-time buffers (internal)",
+    "orv_gym.envs.rendering": "the frames of render_mode (the env pages document rendering)",
+    "orv_gym.envs.ranges": "an argument check of the envs (internal)",
+    "orv_gym.envs._docs": "the env docstrings' text (rendered as the env pages)",
+    "orv_gym.cli": "the command lines' package (its modules are documented)",
+    "orv_gym.cli.arguments": "argument types shared by the command lines (internal)",
+    "orv_gym._compile_note": "the one-line note on stderr while numba compiles (internal)",
+}
+
+
+def test_the_api_reference_documents_every_public_module():
+    import pkgutil
+
+    modules = ["orv_gym", *(m.name for m in pkgutil.walk_packages(orv_gym.__path__, "orv_gym."))]
+    documented = set(_api_modules())
+
+    def left_out(name: str) -> bool:
+        return any(name == k or (name.startswith(k + ".") and name != "orv_gym.integrate.reference")
+                   for k in NOT_IN_API)
+
+    missing = [m for m in modules if m not in documented and not left_out(m)]
+    assert not missing, f"add these modules to docs/api.md (or to NOT_IN_API with the reason): {missing}"
+    assert not [m for m in documented if m not in modules], "docs/api.md names a module that does not exist"
+
+
 def test_no_tracker_numbers_in_user_facing_text():
     texts = {str(p.relative_to(REPO)): p.read_text() for p in
              [README, REPO / "CHANGELOG.md", REPO / "CITATION.cff", *sorted((REPO / "docs").rglob("*.md"))]}
