@@ -132,6 +132,15 @@ def test_headline_results_table_and_readme_block(tmp_path):
     assert ("| learned `k_th` schedule (threshold mode), trained on randomized plants | ORV | 2 | baseline, "
             "`k_th` = 0.9 | 0.500 [0.400, 0.610] | -0.0100 [-0.0200, +0.0000] | 1.50 x / 2.25 x | 0 |") in table
     assert "randomized" not in headline.results_table(data, exclude=("_robust",))
+    # with the baseline's frontier measured, the table leads with that yardstick
+    data["groups"][0]["frontier"] = {
+        "iae_ratio_matched_efficiency_iqm": 0.3, "iae_ratio_matched_efficiency_ci95": [0.25, 0.35],
+        "efficiency_gain_matched_iae_iqm": 0.05, "efficiency_gain_matched_iae_ci95": [0.04, 0.06],
+        "dominated_seeds": [1], "worst_matched_condition_ratio": 1.25, "worst_seed_matched_condition_ratio": 1.75,
+    }
+    assert ("| 2 | 0.300 [0.250, 0.350] | +0.0500 [+0.0400, +0.0600] | 1 / 2 | baseline, `k_th` = 0.9 | 0.500 "
+            "[0.400, 0.610] | -0.0100 [-0.0200, +0.0000] | 1.25 x / 1.75 x | 0 |") in headline.results_table(data)
+    del data["groups"][0]["frontier"]
     readme = tmp_path / "README.md"
     readme.write_text(f"before\n{headline.README_START}\nstale\n{headline.README_END}\nafter\n")
     common = ["--results", str(tmp_path), "--readme", str(readme), "--models", str(tmp_path)]

@@ -56,8 +56,10 @@ def policy_name(group: str) -> str:
     return ", ".join([name, *extras])
 
 
-def _ci(low_high: Sequence[float], spec: str) -> str:
-    return f"[{fmt(low_high[0], spec)}, {fmt(low_high[1], spec)}]"
+def _iqm_ci(stats: Mapping[str, Any], name: str, spec: str) -> str:
+    """``IQM [low, high]`` of ``stats[name + "_iqm"]`` and ``stats[name + "_ci95"]``."""
+    low, high = stats[f"{name}_ci95"]
+    return f"{fmt(stats[f'{name}_iqm'], spec)} [{fmt(low, spec)}, {fmt(high, spec)}]"
 
 
 def trained_env_ids(over_seeds: Mapping[str, Any], models: Path) -> dict[str, str]:
@@ -79,26 +81,44 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
     IAE over the reference baseline's (the valve's best fixed ``k_th``, the
     ``reference`` of each group), efficiency minus the reference's, both as the
     IQM over the seeds with its 95 % bootstrap CI; the worst condition for the
-    median over the seeds and for the worst seed. Groups whose name contains
-    one of ``exclude`` are left out. ``env_ids`` (group -> the env id it was
-    trained on, :func:`trained_env_ids`) adds the env column.
+    median over the seeds and for the worst seed. When the evaluation measured
+    the baseline's frontier (``evaluate.py --frontier``: a ``frontier`` entry
+    per group), the table leads with that yardstick (IAE at matched efficiency,
+    efficiency at matched IAE, the seeds a baseline point dominates) and its
+    worst conditions are against the matched baseline. Groups whose name
+    contains one of ``exclude`` are left out. ``env_ids`` (group -> the env id
+    it was trained on, :func:`trained_env_ids`) adds the env column.
     """
     env_ids = dict(env_ids or {})
-    header = ("policy (PPO)", "env" if env_ids else "valve", "seeds", "reference", "IAE / reference: IQM [95 % CI]",
-              "efficiency - reference: IQM [95 % CI]", "worst condition: median seed / worst seed", "failures")
+    frontier = any("frontier" in g for g in over_seeds["groups"])
+    header = ["policy (PPO)", "env" if env_ids else "valve", "seeds"]
+    if frontier:
+        header += ["IAE / frontier at matched efficiency: IQM [95 % CI]",
+                   "efficiency - frontier at matched IAE: IQM [95 % CI]", "dominated seeds"]
+    header += ["reference", "IAE / reference: IQM [95 % CI]", "efficiency - reference: IQM [95 % CI]",
+               "worst condition: median seed / worst seed" + (" (vs matched baseline)" if frontier else ""),
+               "failures"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for g in over_seeds["groups"]:
         if any(part in g["group"] for part in exclude):
             continue
         reference = str(g["reference"]).replace("baseline:kth=", "baseline, `k_th` = ")
         env = f"`{env_ids[g['group']].removeprefix('orv_gym/')}`" if g["group"] in env_ids else g["valve"].upper()
-        cells = (
-            policy_name(g["group"]), env, str(len(g["seeds"])), reference,
-            f"{fmt(g['iae_ratio_iqm'], '.3f')} {_ci(g['iae_ratio_ci95'], '.3f')}",
-            f"{fmt(g['efficiency_diff_iqm'], '+.4f')} {_ci(g['efficiency_diff_ci95'], '+.4f')}",
-            f"{fmt(g['worst_condition_ratio'], '.2f')} x / {fmt(g['worst_seed_condition_ratio'], '.2f')} x",
+        cells = [policy_name(g["group"]), env, str(len(g["seeds"]))]
+        f = g.get("frontier")
+        if frontier:
+            cells += ["n/a", "n/a", "n/a"] if f is None else [
+                _iqm_ci(f, "iae_ratio_matched_efficiency", ".3f"), _iqm_ci(f, "efficiency_gain_matched_iae", "+.4f"),
+                f"{len(f['dominated_seeds'])} / {len(g['seeds'])}",
+            ]
+        worst = (g["worst_condition_ratio"], g["worst_seed_condition_ratio"]) if not (frontier and f) else (
+            f["worst_matched_condition_ratio"], f["worst_seed_matched_condition_ratio"])
+        cells += [
+            reference,
+            _iqm_ci(g, "iae_ratio", ".3f"), _iqm_ci(g, "efficiency_diff", "+.4f"),
+            f"{fmt(worst[0], '.2f')} x / {fmt(worst[1], '.2f')} x",
             str(g["failures"]),
-        )
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
