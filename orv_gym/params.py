@@ -360,7 +360,7 @@ class SolverParams:
     """
 
     control_dt_s: float = 1.0e-3
-    substeps: int = 4
+    substeps: int = 6  # the -v1 envs'; v0 (ros2) keeps 4 (orv_gym.versions)
     tolerance: float = 1.0
     method: str = "exact_spool"
 

@@ -25,6 +25,7 @@ class DynamicsVersion:
     name: str
     preset_name: str  # the plant, a name of orv_gym.params.PRESETS
     solver_method: str  # the fast path's loop, a name of orv_gym.params.SOLVER_METHODS
+    solver_substeps: int  # its largest substep is the control period over this
     controller: ControllerParams  # the baseline's design settings (k_th and law: env kwargs)
     rise_placement: str  # where a task's rise is placed, a key of orv_gym.tasks.RISE_PLACEMENTS
     mass_range_kg: tuple[float, float]  # the default task distribution's tip masses (the benchmark task)
@@ -39,12 +40,13 @@ class DynamicsVersion:
 
 VERSIONS: dict[str, DynamicsVersion] = {
     "v0": DynamicsVersion(
-        name="v0", preset_name="v0", solver_method="ros2", controller=controller_v0(), rise_placement="end_at_0",
+        name="v0", preset_name="v0", solver_method="ros2", solver_substeps=4, controller=controller_v0(),
+        rise_placement="end_at_0",
         mass_range_kg=BENCHMARK_MASS_RANGE_KG,
         summary="the first release: rises ending at 0 deg, dp_N = 40 MPa, x_b0 = 14 mm, the ROS2 solver",
     ),
     "v1": DynamicsVersion(
-        name="v1", preset_name="default", solver_method="exact_spool", controller=ControllerParams(),
+        name="v1", preset_name="default", solver_method="exact_spool", solver_substeps=6, controller=ControllerParams(),
         rise_placement=DEFAULT_RISE_PLACEMENT, mass_range_kg=STUDY_MASS_RANGE_KG,
         summary="rises from -20 deg over the study's 1.0-2.2 kg (docs/model.md section 11), the exact-spool solver",
     ),

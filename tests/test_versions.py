@@ -8,6 +8,7 @@ import pytest
 from helpers import cross_machine_rel_tolerance
 
 import orv_gym
+import orv_gym.envs
 from orv_gym.params import preset
 from orv_gym.versions import LATEST_VERSION, VERSIONS, env_id, parse_env_id
 
@@ -33,6 +34,7 @@ def _episode_iae(env) -> float:
 def test_v0_keeps_the_first_release_reference_case(valve):
     env = gym.make(env_id(valve, "v0"), action_mode="residual", dtheta_deg=20.0, mass_kg=2.2)
     assert env.unwrapped.version.name == "v0" and env.unwrapped.solver.method == "ros2"
+    assert env.unwrapped.solver.substeps == 4
     assert _episode_iae(env) == pytest.approx(V0_REFERENCE_IAE[valve], rel=cross_machine_rel_tolerance("baseline"))
 
 
@@ -45,6 +47,15 @@ def test_every_version_is_registered_for_both_valves_and_the_latest_is_the_defau
             assert parse_env_id("orv_gym:" + spec.id) == (valve, version)
     assert orv_gym.ENV_IDS == {v: env_id(v, LATEST_VERSION) for v in orv_gym.VALVES}
     assert orv_gym.envs.ORVArmEnv().version.name == LATEST_VERSION
+
+
+def test_each_version_runs_its_own_solver_unless_the_user_names_one():
+    v1 = orv_gym.envs.ORVArmEnv(version="v1")
+    assert (v1.solver.method, v1.solver.substeps) == ("exact_spool", 6)
+    v0 = orv_gym.envs.ORVArmEnv(version="v0")
+    assert (v0.solver.method, v0.solver.substeps) == ("ros2", 4)
+    chosen = orv_gym.envs.ORVArmEnv(version="v1", solver_method="ros2", solver_substeps=8)
+    assert (chosen.solver.method, chosen.solver.substeps) == ("ros2", 8)
 
 
 def test_the_v0_preset_is_spelled_out_not_the_dataclass_defaults():

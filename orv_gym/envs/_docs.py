@@ -118,8 +118,9 @@ COMMON = """
       (`{"factor": f, "time_s": t}`: the tip mass steps mid-episode), `valve`
       (`{"flow_factor": f, "hysteresis_factor": f}`). Values or (low, high) ranges drawn
       per episode from `np_random`; all off by default. See `orv_gym/envs/faults.py`.
-    * `solver_substeps` (4), `solver_tolerance` (1.0), `solver_method` (the version's: "exact_spool"
-      for `-v1`, exact spools and port-edge substeps; "ros2" for `-v0`): the fast solver (docs/model.md §9).
+    * `solver_substeps`, `solver_tolerance` (1.0), `solver_method` (the version's: "exact_spool" with 6
+      substeps for `-v1`, exact spools and port-edge substeps; "ros2" with 4 for `-v0`): the fast solver
+      (docs/model.md §9).
     * `render_mode` (None | "rgb_array" | "human"), `render_fps` (50): one frame per agent step,
       played at `metadata["render_fps"] = render_fps` (what `RecordVideo` writes), so a video runs
       at `render_fps * agent_dt` x real time: 0.05 x at the default 1 ms (a 0.5 s episode is 10 s

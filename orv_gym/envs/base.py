@@ -82,7 +82,7 @@ class MuscleArmEnv(gym.Env):
         randomize: dict[str, Sequence[float]] | None = None,
         preview_s: Sequence[float] = DEFAULT_PREVIEW_S,
         faults: dict[str, Any] | str | None = None,
-        solver_substeps: int = SolverParams.substeps,
+        solver_substeps: int | None = None,
         solver_tolerance: float = SolverParams.tolerance,
         solver_method: str | None = None,
         render_mode: str | None = None,
@@ -94,6 +94,7 @@ class MuscleArmEnv(gym.Env):
         self.version = VERSIONS[version]
         preset_name = self.version.preset_name if preset_name is None else preset_name
         solver_method = self.version.solver_method if solver_method is None else solver_method
+        solver_substeps = self.version.solver_substeps if solver_substeps is None else solver_substeps
         rise_placement = self.version.rise_placement if rise_placement is None else rise_placement
         if rise_placement not in RISE_PLACEMENTS:
             raise ValueError(f"rise_placement must be one of {sorted(RISE_PLACEMENTS)}, got {rise_placement!r}")
