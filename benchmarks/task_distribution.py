@@ -66,9 +66,9 @@ RANGES_UNITS2 = {"benchmark (default)": BENCHMARK_MASS_RANGE_KG,
 # candidate mass ranges for a bundle of three, the proposed one (orv_gym.tasks.UNITS3_MASS_RANGE_KG) among them
 UNITS3_RANGES = {
     "benchmark (default)": BENCHMARK_MASS_RANGE_KG,
-    "1.4..5.0": (1.4, 5.0),
-    "2.0..4.6": (2.0, 4.6),
-    "2.4..4.4": (2.4, 4.4),
+    "2.2..4.4": (2.2, 4.4),
+    "1.8..3.6": (1.8, 3.6),
+    "2.0..3.6": (2.0, 3.6),
     "proposed": UNITS3_MASS_RANGE_KG,
 }
 SCAN_MASSES_KG = tuple(float(v) for v in np.round(np.arange(1.0, 6.0 + 1e-9, 0.1), 6))

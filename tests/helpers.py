@@ -148,3 +148,19 @@ def fake_seed_root(root: Path, seeds: list[int], model_path: Path, env_id: str =
             {"algo": "ppo", "env_id": env_id,
              "env_kwargs": env_kwargs if env_kwargs is not None else {"action_mode": "threshold", "agent_dt": 0.005}}))
         (run / "model.zip").write_bytes(model_path.read_bytes())
+
+
+REPRODUCIBILITY = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "reproducibility.json"
+
+
+def cross_machine_rel_tolerance(group: str) -> float:
+    """The stated cross-CPU bound on a relative IAE difference for ``group`` ("baseline", "learned_direct", ...).
+
+    Measured by ``benchmarks/reproducibility.py`` (the shipped models and the baseline under emulated other
+    CPUs; ``bounds`` in ``benchmarks/results/reproducibility.json``): a test comparing a run with a number
+    recorded on another run or machine uses this as its tolerance, never a same-machine figure.
+    """
+    import json
+
+    bounds = json.loads(REPRODUCIBILITY.read_text())["bounds"]
+    return float(bounds[group]["rel_iae"])
