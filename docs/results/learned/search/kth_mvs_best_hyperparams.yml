@@ -1,13 +1,13 @@
-# best of 32 trials (baseline on orv_gym/MVSArm-v0): objective 0.000281907, params {'kth': 0.5247838422666145}
-# use: python train.py --env orv_gym/MVSArm-v0 --algo ppo --hyperparams /work/main/runs/search/kth_mvs_final/best_hyperparams.yml
-orv_gym/MVSArm-v0:
+# best of 32 trials (baseline on orv_gym/MVSArm-v1): objective 0.000477862, params {'kth': 0.7304747181819352}
+# use: python train.py --env orv_gym/MVSArm-v1 --algo ppo --hyperparams /work/main/runs/search_v1/search_baseline_mvs/best_hyperparams.yml
+orv_gym/MVSArm-v1:
   n_timesteps: 500000
   n_envs: 8
   env_kwargs:
     action_mode: threshold
     agent_dt: 0.005
     reward_energy: 0.003
-    kth: 0.5247838422666145
+    kth: 0.7304747181819352
   policy: MlpPolicy
   normalize:
     norm_obs: true

@@ -1,13 +1,13 @@
-# best of 32 trials (baseline on orv_gym/ORVArm-v0): objective 0.00425942, params {'kth': 0.9975341573207853}
-# use: python train.py --env orv_gym/ORVArm-v0 --algo ppo --hyperparams /work/main/runs/search/kth_orv_final/best_hyperparams.yml
-orv_gym/ORVArm-v0:
+# best of 32 trials (baseline on orv_gym/ORVArm-v1): objective 0.00326363, params {'kth': 0.9073338774538664}
+# use: python train.py --env orv_gym/ORVArm-v1 --algo ppo --hyperparams /work/main/runs/search_v1/search_baseline_orv/best_hyperparams.yml
+orv_gym/ORVArm-v1:
   n_timesteps: 500000
   n_envs: 8
   env_kwargs:
     action_mode: threshold
     agent_dt: 0.005
     reward_energy: 0.003
-    kth: 0.9975341573207853
+    kth: 0.9073338774538664
   policy: MlpPolicy
   normalize:
     norm_obs: true
