@@ -30,6 +30,6 @@ python train.py "${common[@]}" --seeds 0-2 --env-kwargs '{"units": 3, "mass_kg":
 # residual on the best fixed k_th, and direct (no baseline), 200 000 steps
 python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs "action_mode=residual,kth=${kth}" \
   --out "runs/${valve}_residual"
-python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs action_mode=direct --out "runs/${valve}_direct"
 # robust: the learned k_th schedule trained on randomized plants with sensor noise (ROBUST_RANDOMIZE, ROBUST_OBS_NOISE)
 python train.py "${common[@]}" --seeds 0 --env-kwargs "$robust" --out "runs/${valve}_threshold_robust"
+python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs action_mode=direct --out "runs/${valve}_direct"

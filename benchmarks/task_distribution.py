@@ -61,11 +61,12 @@ from orv_gym.tasks import (  # noqa: E402
 
 RESULTS = REPO / "benchmarks" / "results"
 RISES = (min(PAPER_RISES_DEG), max(PAPER_RISES_DEG))
-RANGES_UNITS2 = {"benchmark (default)": BENCHMARK_MASS_RANGE_KG,
-                 "study grid range": (min(PAPER_MASSES_KG), max(PAPER_MASSES_KG))}
+# the -v0 envs' task and the -v1 envs' (the study's grid range, orv_gym.tasks.STUDY_MASS_RANGE_KG)
+RANGES_UNITS2 = {"v0 benchmark task": BENCHMARK_MASS_RANGE_KG,
+                 "v1 benchmark task (the study's grid range)": (min(PAPER_MASSES_KG), max(PAPER_MASSES_KG))}
 # candidate mass ranges for a bundle of three, the proposed one (orv_gym.tasks.UNITS3_MASS_RANGE_KG) among them
 UNITS3_RANGES = {
-    "benchmark (default)": BENCHMARK_MASS_RANGE_KG,
+    "v0 benchmark task (two muscles)": BENCHMARK_MASS_RANGE_KG,
     "2.2..4.4": (2.2, 4.4),
     "1.8..3.6": (1.8, 3.6),
     "2.0..3.6": (2.0, 3.6),

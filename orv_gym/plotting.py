@@ -405,6 +405,8 @@ def plot_frontier(frontier: dict[str, Any], groups: Sequence[dict], path: str | 
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)  # below: never over a point
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
 
 
 # ---------------------------------------------------------------------------

@@ -46,7 +46,8 @@ _KINDS = (
     ("residual", "residual on the baseline"),
     ("direct", "direct (no baseline)"),
 )
-_VARIANTS = (("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"))
+_VARIANTS = (("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
+             ("_units3", "bundle of three muscles"))
 
 
 def policy_name(group: str) -> str:
