@@ -19,14 +19,17 @@ esac
 common=(--env "$env" --algo ppo --vec-env batched --eval-freq 25000 --save-freq 100000 --no-progress)
 robust='{"randomize": {"tip_mass": [0.9, 1.1], "precharge_pressure": [0.9, 1.1], "bulk_modulus": [0.8, 1.2], "nominal_flow": [0.9, 1.1]}, "obs_noise": {"angle_rad": 0.0001, "pressure_pa": 5000.0}}'
 
-# In order of what the README's results need first. The learned k_th schedule has 5 seeds; the rest 3 (or 1)
-# because one 500 000-step seed takes about 13 min of one core on the -v1 plant (docs/learned-control.md).
+# The shipped -v1 models: the learned k_th schedule (5 seeds) and its bundle-of-three variant (3 seeds). One
+# 500 000-step seed takes 11-16 min of one core on the -v1 plant (docs/results/learned/training/*.json).
+# `bash agents/train_learned.sh <valve> all` also trains the residual, robust and direct policies (not
+# retrained for the -v1 results: docs/learned-control.md says what that leaves out).
 # the learned k_th schedule (threshold mode, the shipped default)
 python train.py "${common[@]}" --seeds 0-4 --out "runs/${valve}_threshold"
 # bundles of three (units=3, the task range of benchmarks/task_distribution.py --units 3): one k_th
 # schedule shared by the recruitment stages, as with two muscles (the action stays one number)
 python train.py "${common[@]}" --seeds 0-2 --env-kwargs '{"units": 3, "mass_kg": [1.7, 3.4]}' \
   --out "runs/${valve}_threshold_units3"
+[ "${2:-}" = all ] || exit 0
 # residual on the best fixed k_th, and direct (no baseline), 200 000 steps
 python train.py "${common[@]}" --seeds 0-2 --timesteps 200000 --env-kwargs "action_mode=residual,kth=${kth}" \
   --out "runs/${valve}_residual"

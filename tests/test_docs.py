@@ -81,7 +81,8 @@ def test_readme_is_short_and_in_the_promised_order():
     before_setup = text.split("## Set-up")[0]
     assert before_setup.count("![") == 1  # one figure with the three sentences
     blocks = re.findall(r"```bash\n(.*?)```", text.split("## Quickstart")[0], flags=re.S)
-    assert blocks == ['pip install -e . && python evaluate.py\npip install -e ".[test]" && python -m pytest\n']
+    assert blocks == ["pip install -e . && python -m orv_gym.precompile && python evaluate.py\n"
+                      'pip install -e ".[test]" && python -m pytest\n']
     quickstart = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(quickstart) == 1 and len(quickstart[0].splitlines()) <= 14
     assert all(s in quickstart[0] for s in ("gym.make", ".reset(", ".step(", "BaselinePolicy"))
