@@ -19,9 +19,11 @@ REFERENCE = ArmTask()
 VALVES = ("orv", "mvs")
 
 
-def run(valve, law="corrected", kth=1.0, solver="fast", name="default", method=None, **overrides):
+def run(valve, law="corrected", kth=1.0, solver="fast", name="default", method=None, substeps=None, **overrides):
     params = preset(name, valve_type=valve, **overrides)
-    solver_params = None if method is None else SolverParams(method=method)
+    solver_params = None
+    if method is not None:
+        solver_params = SolverParams(method=method, substeps=SolverParams.substeps if substeps is None else substeps)
     return simulate_arm(params, REFERENCE, ControllerParams(kth=kth, law=law), solver=solver,
                         solver_params=solver_params).metrics
 
@@ -38,8 +40,8 @@ def corrected():
 def test_study_law_reproduces_the_previous_reference_case_iae(valve, iae):
     # "g761" is the previous default plant (dp_N = 3.5 MPa); the IAE is the one
     # the study's law gave there before the corrected law existed, with the solver of
-    # that time (ros2, the -v0 envs' loop; bit-identical since, so kept to 1e-9)
-    assert run(valve, law="study", name="g761", method="ros2")["iae"] == pytest.approx(iae, abs=1e-9)
+    # that time (ros2 at 4 substeps, the -v0 envs' loop; bit-identical since, so kept to 1e-9)
+    assert run(valve, law="study", name="g761", method="ros2", substeps=4)["iae"] == pytest.approx(iae, abs=1e-9)
 
 
 def test_unknown_controller_law_is_refused_by_name():
