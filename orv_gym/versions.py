@@ -48,7 +48,8 @@ VERSIONS: dict[str, DynamicsVersion] = {
     "v1": DynamicsVersion(
         name="v1", preset_name="default", solver_method="exact_spool", solver_substeps=6, controller=ControllerParams(),
         rise_placement=DEFAULT_RISE_PLACEMENT, mass_range_kg=STUDY_MASS_RANGE_KG,
-        summary="rises from -20 deg over the study's 1.0-2.2 kg (docs/model.md section 11), the exact-spool solver",
+        summary=("rises from -20 deg over the study's 1.0-2.2 kg (docs/model.md section 11), "
+                 "the exact-spool solver at 6 substeps"),
     ),
 }
 LATEST_VERSION = "v1"
