@@ -39,20 +39,14 @@ def precompile(versions: Sequence[str] | None = None, vector: bool = True, simul
     seconds: dict[str, float] = {}
     for version in versions or tuple(VERSIONS):
         t0 = time.perf_counter()
-        env = gym.make(env_id("orv", version), action_mode="residual")
-        env.reset(seed=0)
-        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-        env.close()
+        _reset_and_step(gym.make(env_id("orv", version), action_mode="residual"))
         seconds[f"{version}/env"] = time.perf_counter() - t0
         if vector:
             from .envs.vector import ORVArmVectorEnv
 
             t0 = time.perf_counter()
             for parallel in (False, True):
-                venv = ORVArmVectorEnv(2, parallel=parallel, version=version, action_mode="residual")
-                venv.reset(seed=0)
-                venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
-                venv.close()
+                _reset_and_step(ORVArmVectorEnv(2, parallel=parallel, version=version, action_mode="residual"))
             seconds[f"{version}/vector"] = time.perf_counter() - t0
         if simulate:
             t0 = time.perf_counter()
@@ -61,6 +55,13 @@ def precompile(versions: Sequence[str] | None = None, vector: bool = True, simul
             simulate_arm(preset(info.preset_name), short, controller=info.controller)
             seconds[f"{version}/simulate"] = time.perf_counter() - t0
     return seconds
+
+
+def _reset_and_step(env) -> None:
+    """One reset and one zero-action step (what compiles or loads an env's kernels), then close."""
+    env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    env.close()
 
 
 def main(argv: Sequence[str] | None = None) -> None:
