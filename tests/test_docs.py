@@ -133,6 +133,8 @@ def test_headline_results_table_and_readme_block(tmp_path):
     assert ("| learned `k_th` schedule (threshold mode), trained on randomized plants | ORV | 2 | baseline, "
             "`k_th` = 0.9 | 0.500 [0.400, 0.610] | -0.0100 [-0.0200, +0.0000] | 1.50 x / 2.25 x | 0 |") in table
     assert "randomized" not in headline.results_table(data, exclude=("_robust",))
+    assert "randomized" not in headline.results_table(data, include=headline.README_GROUPS)
+    assert "randomized" in headline.results_table(data, include=("orv_threshold_robust",))
     # with the baseline's frontier measured, the table leads with that yardstick
     data["groups"][0]["frontier"] = {
         "iae_ratio_matched_efficiency_iqm": 0.3, "iae_ratio_matched_efficiency_ci95": [0.25, 0.35],

@@ -39,6 +39,8 @@ README_START = "<!-- headline-results:start (python -m orv_gym.evaluation.headli
 README_END = "<!-- headline-results:end -->"
 # the groups whose median seeds the reference-case figure shows, one per valve
 FIGURE_GROUPS = ("orv_threshold", "mvs_threshold")
+# the groups of the README's results table: the policies the shipped defaults train
+README_GROUPS = FIGURE_GROUPS
 
 # a seeds root's name -> what the policy is (its valve is a column of its own)
 _KINDS = (
@@ -47,7 +49,8 @@ _KINDS = (
     ("direct", "direct (no baseline)"),
 )
 _VARIANTS = (("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
-             ("_units3", "bundle of three muscles"))
+             ("_units3", "bundle of three muscles"), ("_absolute", "absolute tracking reward"),
+             ("_normalized", "per-task normalized tracking reward"))
 
 
 def policy_name(group: str) -> str:
@@ -76,7 +79,7 @@ def trained_env_ids(over_seeds: Mapping[str, Any], models: Path) -> dict[str, st
 
 
 def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
-                  env_ids: Mapping[str, str] | None = None) -> str:
+                  env_ids: Mapping[str, str] | None = None, include: Sequence[str] | None = None) -> str:
     """The learned-control results as one Markdown table, one row per seeds root in ``over_seeds.json``.
 
     IAE over the reference baseline's (the valve's best fixed ``k_th``, the
@@ -87,8 +90,8 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
     per group), the table leads with that yardstick (IAE at matched efficiency,
     efficiency at matched IAE, the seeds a baseline point dominates) and its
     worst conditions are against the matched baseline. Groups whose name
-    contains one of ``exclude`` are left out. ``env_ids`` (group -> the env id
-    it was trained on, :func:`trained_env_ids`) adds the env column.
+    contains one of ``exclude`` are left out, and with ``include`` only the groups it names are kept.
+    ``env_ids`` (group -> the env id it was trained on, :func:`trained_env_ids`) adds the env column.
     """
     env_ids = dict(env_ids or {})
     frontier = any("frontier" in g for g in over_seeds["groups"])
@@ -101,7 +104,7 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
                "failures"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for g in over_seeds["groups"]:
-        if any(part in g["group"] for part in exclude):
+        if any(part in g["group"] for part in exclude) or (include is not None and g["group"] not in include):
             continue
         reference = str(g["reference"]).replace("baseline:kth=", "baseline, `k_th` = ")
         env = f"`{env_ids[g['group']].removeprefix('orv_gym/')}`" if g["group"] in env_ids else g["valve"].upper()
@@ -125,8 +128,9 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
 
 
 def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:
-    """The README's generated results block, markers included (the randomized-plant policies are on the docs)."""
-    table = results_table(over_seeds, exclude=("_robust",), env_ids=trained_env_ids(over_seeds, models))
+    """The README's generated results block, markers included: the shipped default policies (:data:`README_GROUPS`,
+    5 seeds each); the other variants (residual, direct, randomized plants, recipe trials) are on the docs."""
+    table = results_table(over_seeds, include=README_GROUPS, env_ids=trained_env_ids(over_seeds, models))
     return "\n".join([README_START, table, README_END])
 
 

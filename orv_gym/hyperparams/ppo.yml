@@ -8,8 +8,14 @@
 # baseline's efficiency: with 1e-3 a trial run primed more and lost 0.04 of efficiency
 # (docs/model.md, section 13). The residual and direct policies of the results take the same file with
 # --env-kwargs action_mode=residual / action_mode=direct.
+#
+# orv_gym/ORVArm-v1 adds the per-task normalized tracking reward (vec_env_wrapper, the Zoo's key;
+# orv_gym/training/reward_scale.py): each episode's tracking weight is scaled by how well the baseline can do
+# on its task, so that needless priming on an easy rise is not lost in the return. It took the ORV's worst
+# test condition from 4.48x to 1.02x of the matched baseline (seed 0); on the MVS it did not help (seed 3:
+# 3.92x -> 12.4x, where the weight is near 1), so the MVS keeps the absolute reward (docs/learned-control.md).
 
-default:
+default: &default
   n_timesteps: 500000
   n_envs: 8
   env_kwargs: {action_mode: threshold, agent_dt: 0.005, reward_energy: 0.003}
@@ -24,3 +30,7 @@ default:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+
+orv_gym/ORVArm-v1:
+  <<: *default
+  vec_env_wrapper: orv_gym.training.reward_scale.BaselineNormalizedTracking

@@ -226,9 +226,12 @@ def algorithm_trial(config: dict[str, Any], setup: dict[str, Any]) -> None:
     normalize = hp.pop("normalize", None)
     normalize = {"norm_obs": True, "norm_reward": False} if normalize is True else (normalize or None)
     policy = hp.pop("policy", "MlpPolicy")
+    wrapper = hp.pop("vec_env_wrapper", None)
     cls = training.algorithm(setup["algo"])
     seed = setup["seed"]
     env = training.make_vec_env(setup["env_id"], 1, seed, env_kwargs, "dummy")
+    # the recipe's reward wrapper, as train.py applies it (the training env only)
+    env = training.envs.wrap_training_env(env, wrapper, setup["env_id"], env_kwargs, "the sweep's hyperparameters")
     if normalize:
         from stable_baselines3.common.vec_env import VecNormalize
 

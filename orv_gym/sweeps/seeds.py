@@ -186,6 +186,7 @@ def _check_config(args: dict[str, Any]) -> None:
     env_kwargs = {**hp.pop("env_kwargs", {}), **training.parse_env_kwargs(args["env_kwargs"])}
     for key in ("n_timesteps", "n_envs", "normalize", "policy"):
         hp.pop(key, None)
+    training.config.vec_env_wrapper(hp.pop("vec_env_wrapper", None), str(args["hyperparams"]))
     training.config.check_algo_kwargs(cls, hp)
     if args["env"] not in gym.registry:
         raise training.TrainingError(f"unknown env id {args['env']!r}; orv_gym registers {list(ENV_IDS)}")

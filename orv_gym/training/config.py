@@ -22,7 +22,7 @@ from ..text import one_line
 HYPERPARAMS_DIR = Path(str(resources.files("orv_gym") / "hyperparams"))
 HYPERPARAMS_FILE = HYPERPARAMS_DIR  # the old name: the folder train.py reads <algo>.yml from by default
 # keys of a hyperparameter entry that are not constructor arguments (the Zoo's names)
-RUN_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs")
+RUN_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "vec_env_wrapper")
 
 
 class TrainingError(ValueError):
@@ -162,6 +162,35 @@ def load_hyperparams(path: str | Path | None, env_id: str, algo: str) -> dict[st
     return out
 
 
+def vec_env_wrapper(value: Any, where: str) -> tuple[type, dict[str, Any]] | None:
+    """The Zoo's ``vec_env_wrapper`` entry (``"module.Class"`` or ``[{"module.Class": {kwargs}}]``, one
+    wrapper) as (class, kwargs); only classes of orv_gym and Stable-Baselines3 are imported."""
+    import importlib
+
+    if value is None:
+        return None
+    if isinstance(value, list):
+        if len(value) != 1:
+            raise TrainingError(f"{where}: vec_env_wrapper takes one wrapper here, got {value!r}")
+        value = value[0]
+    kwargs: dict[str, Any] = {}
+    if isinstance(value, dict):
+        if len(value) != 1:
+            raise TrainingError(f"{where}: vec_env_wrapper {value!r}: expected {{'module.Class': {{kwargs}}}}")
+        value, kwargs = next(iter(value.items()))
+        kwargs = dict(kwargs or {})
+    if not isinstance(value, str) or "." not in value:
+        raise TrainingError(f"{where}: vec_env_wrapper must name a class as 'module.Class', got {value!r}")
+    module_name, class_name = value.rsplit(".", 1)
+    if module_name.split(".")[0] not in ("orv_gym", "stable_baselines3"):
+        raise TrainingError(f"{where}: vec_env_wrapper {value!r}: only orv_gym and stable_baselines3 classes")
+    try:
+        cls = getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError):
+        raise TrainingError(f"{where}: vec_env_wrapper {value!r} cannot be imported") from None
+    return cls, kwargs
+
+
 def check_algo_kwargs(cls: type, kwargs: dict[str, Any]) -> None:
     """Refuse a hyperparameter the algorithm's constructor does not take."""
     accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}  # type: ignore[misc]
@@ -254,6 +283,8 @@ class RunConfig:
     hyperparams_file: str
     versions: dict[str, str] = field(default_factory=dict)
     started: str = ""
+    #: the Zoo's ``vec_env_wrapper`` of the hyperparameter file (the training env only), as written there
+    vec_env_wrapper: Any = None
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)

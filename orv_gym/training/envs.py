@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from typing import Any
 
 import gymnasium as gym
 
 from .. import ENV_IDS
-from .config import RunConfig, TrainingError
+from .config import RunConfig, TrainingError, vec_env_wrapper
 
 VEC_ENVS = ("batched", "dummy", "subproc")
 
@@ -72,6 +73,17 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]
     )
 
 
+def wrap_training_env(env, wrapper: Any, env_id: str, env_kwargs: dict[str, Any], where: str):
+    """``env`` in the hyperparameters' ``vec_env_wrapper`` (the Zoo's key; None: unchanged)."""
+    resolved = vec_env_wrapper(wrapper, where)
+    if resolved is None:
+        return env
+    cls, kwargs = resolved
+    if "env_id" in inspect.signature(cls).parameters:  # orv_gym's wrappers are told the env directly
+        kwargs = {"env_id": env_id, "env_kwargs": env_kwargs, **kwargs}
+    return cls(env, **kwargs)
+
+
 def build_envs(config: RunConfig):
     """(training env, evaluation env) of a run; the evaluation env cycles through ``config.eval_conditions``."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -85,6 +97,11 @@ def build_envs(config: RunConfig):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="The environment is already wrapped with a `Monitor`")
             eval_env = VecMonitor(eval_env)
+    # the reward wrapper on both, as the Zoo does (SB3 syncs VecNormalize through wrapper chains of one shape);
+    # the periodic evaluation's record (eval/tracking.json) is the env's IAE and efficiency from the infos
+    where = f"{config.out}/config.json"
+    env = wrap_training_env(env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
+    eval_env = wrap_training_env(eval_env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
     if config.normalize:
         env = VecNormalize(env, **config.normalize)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,

@@ -26,6 +26,7 @@ from .config import (
     library_versions,
     load_hyperparams,
     parse_env_kwargs,
+    vec_env_wrapper,
     wall_clock,
 )
 from .envs import build_envs
@@ -43,6 +44,8 @@ def resolve_config(args: Namespace) -> tuple[type, RunConfig]:
     normalize = hp.pop("normalize", None)
     normalize = {"norm_obs": True, "norm_reward": False} if normalize is True else (normalize or None)
     policy = hp.pop("policy", "MlpPolicy")
+    wrapper = hp.pop("vec_env_wrapper", None)
+    vec_env_wrapper(wrapper, str(hyperparams_path(args.hyperparams, args.algo.lower())))  # fail here if bad
     check_algo_kwargs(cls, hp)
     if timesteps <= 0 or n_envs <= 0:
         raise TrainingError(f"--timesteps and --n-envs must be > 0, got {timesteps} and {n_envs}")
@@ -54,7 +57,7 @@ def resolve_config(args: Namespace) -> tuple[type, RunConfig]:
         vec_env=args.vec_env, env_kwargs=env_kwargs, algo_kwargs=hp, policy=policy, normalize=normalize,
         eval_freq=args.eval_freq, eval_conditions=default_eval_conditions(_units(env_kwargs)), save_freq=args.save_freq,
         device=args.device, out=str(out), hyperparams_file=str(hyperparams_path(args.hyperparams, args.algo.lower())),
-        versions=library_versions(), started=wall_clock(),
+        versions=library_versions(), started=wall_clock(), vec_env_wrapper=wrapper,
     )
     return cls, config
 
