@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The evaluations behind the learned-control results, from the shipped models (agents/models/), -v1 envs:
-#   bash agents/evaluate_learned.sh        (about 30 minutes on 2 cores)
-# 1. every seed of every learned group (the k_th schedules, the recipe comparison, residual, direct and the
-#    robust schedules) on the held-out test grid, against the best fixed k_th of each
+#   bash agents/evaluate_learned.sh        (all four parts below, about 35 minutes on 2 cores)
+#   bash agents/evaluate_learned.sh test reference     (only the parts named: test reference units3 robustness)
+# 1. test: every seed of every learned group (the k_th schedules, the recipe comparison, residual and direct)
+#    on the held-out test grid, against the best fixed k_th of each
 #    valve and against the baseline's k_th frontier -> docs/results/learned/ (results.csv, summary.md,
 #    over_seeds.json, frontier.json, frontier_<valve>.png, learning_curves.png, ...)
-# 2. the reference case, the best baseline and the median seed -> docs/results/learned/reference_<valve>/
-# 3. bundles of three: the same on the bundle's test grid -> docs/results/learned/units3/
+# 2. reference: the reference case, the best baseline and the median seed -> docs/results/learned/reference_<valve>/
+# 3. units3: bundles of three: the same on the bundle's test grid -> docs/results/learned/units3/
 # 4. robustness: the best baselines, the median seeds and the robust schedules on every fault scenario and on
 #    randomized plants
 #    -> docs/results/learned/robustness/
@@ -16,26 +17,39 @@ M=agents/models
 KO=0.907
 KM=0.730
 refs=(--reference-kth "orv=$KO" "mvs=$KM")
-policies="baseline:kth=$KO,baseline:kth=$KM"
-for group in orv_threshold mvs_threshold orv_threshold_absolute mvs_threshold_normalized orv_residual mvs_residual \
-             orv_direct mvs_direct orv_threshold_robust mvs_threshold_robust; do
-  policies+=",$M/$group"
-done
-python evaluate.py --policies "$policies" --grid test "${refs[@]}" --frontier --plots --no-progress --workers 2 --out docs/results/learned
+parts=("$@")
+[ ${#parts[@]} -gt 0 ] || parts=(test reference units3 robustness)
+wants() { [[ " ${parts[*]} " == *" $1 "* ]]; }
 
-# the median seed of each group, from the statistics just written
+if wants test; then
+  policies="baseline:kth=$KO,baseline:kth=$KM"
+  for group in orv_threshold mvs_threshold orv_threshold_absolute mvs_threshold_normalized orv_residual mvs_residual \
+               orv_direct mvs_direct; do
+    policies+=",$M/$group"
+  done
+  python evaluate.py --policies "$policies" --grid test "${refs[@]}" --frontier --plots --no-progress --workers 2 \
+    --out docs/results/learned
+fi
+
+# the median seed of each group, from the test grid's statistics
 median() { python -c "import json,sys; g=[x for x in json.load(open('docs/results/learned/over_seeds.json'))['groups']
 if x['group']==sys.argv[1]]; print('agents/models/' + g[0]['median_seed_policy'])" "$1"; }
-for v in orv mvs; do
-  kth=$([ "$v" = orv ] && echo "$KO" || echo "$KM")
-  python evaluate.py --policies "baseline:kth=$kth,$(median ${v}_threshold)" --valves "$v" --grid reference \
-    --reference-kth "$v=$kth" --plots --no-progress --out "docs/results/learned/reference_$v"
-done
+if wants reference; then
+  for v in orv mvs; do
+    kth=$([ "$v" = orv ] && echo "$KO" || echo "$KM")
+    python evaluate.py --policies "baseline:kth=$kth,$(median ${v}_threshold)" --valves "$v" --grid reference \
+      --reference-kth "$v=$kth" --plots --no-progress --out "docs/results/learned/reference_$v"
+  done
+fi
 
-python evaluate.py --units 3 --policies "baseline:kth=$KO,baseline:kth=$KM,$M/orv_threshold_units3,$M/mvs_threshold_units3" \
-  --grid test_units3 "${refs[@]}" --frontier --plots --no-progress --workers 2 --out docs/results/learned/units3
+if wants units3; then
+  python evaluate.py --units 3 --policies "baseline:kth=$KO,baseline:kth=$KM,$M/orv_threshold_units3,$M/mvs_threshold_units3" \
+    --grid test_units3 "${refs[@]}" --frontier --plots --no-progress --workers 2 --out docs/results/learned/units3
+fi
 
-python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,$(median orv_threshold),$(median mvs_threshold),$M/orv_threshold_robust,$M/mvs_threshold_robust" \
-  --grid test "${refs[@]}" --randomized-plants 3 --no-progress \
-  --faults burst_unit1,burst_unit1_noskip,leak_unit2,payload_step,supply_droop,degraded_valve,sensor_bias \
-  --out docs/results/learned/robustness
+if wants robustness; then
+  python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,$(median orv_threshold),$(median mvs_threshold),$M/orv_threshold_robust,$M/mvs_threshold_robust" \
+    --grid test "${refs[@]}" --randomized-plants 3 --no-progress --workers 2 \
+    --faults burst_unit1,burst_unit1_noskip,leak_unit2,payload_step,supply_droop,degraded_valve,sensor_bias \
+    --out docs/results/learned/robustness
+fi

@@ -140,9 +140,11 @@ def test_headline_results_table_and_readme_block(tmp_path):
         "iae_ratio_matched_efficiency_iqm": 0.3, "iae_ratio_matched_efficiency_ci95": [0.25, 0.35],
         "efficiency_gain_matched_iae_iqm": 0.05, "efficiency_gain_matched_iae_ci95": [0.04, 0.06],
         "dominated_seeds": [1], "worst_matched_condition_ratio": 1.25, "worst_seed_matched_condition_ratio": 1.75,
+        "worst_matched_condition_ratio_per_seed": {"10": 1.75, "2": 1.25},
     }
     assert ("| 2 | 0.300 [0.250, 0.350] | +0.0500 [+0.0400, +0.0600] | 1 / 2 | baseline, `k_th` = 0.9 | 0.500 "
-            "[0.400, 0.610] | -0.0100 [-0.0200, +0.0000] | 1.25 x / 1.75 x | 0 |") in headline.results_table(data)
+            "[0.400, 0.610] | -0.0100 [-0.0200, +0.0000] | 1.25 x / 1.75 x | 0 | 2: 1.25, 10: 1.75 |"
+            ) in headline.results_table(data)  # every seed's worst condition, by seed
     del data["groups"][0]["frontier"]
     readme = tmp_path / "README.md"
     readme.write_text(f"before\n{headline.README_START}\nstale\n{headline.README_END}\nafter\n")

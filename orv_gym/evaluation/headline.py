@@ -102,6 +102,8 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
     header += ["reference", "IAE / reference: IQM [95 % CI]", "efficiency - reference: IQM [95 % CI]",
                "worst condition: median seed / worst seed" + (" (vs matched baseline)" if frontier else ""),
                "failures"]
+    if frontier:
+        header.append("worst condition of each seed (seed: ratio)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for g in over_seeds["groups"]:
         if any(part in g["group"] for part in exclude) or (include is not None and g["group"] not in include):
@@ -123,12 +125,16 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
             f"{fmt(worst[0], '.2f')} x / {fmt(worst[1], '.2f')} x",
             str(g["failures"]),
         ]
+        if frontier:
+            per_seed = (f or {}).get("worst_matched_condition_ratio_per_seed") or {}
+            cells.append(", ".join(f"{seed}: {fmt(ratio, '.2f')}" for seed, ratio in
+                                   sorted(per_seed.items(), key=lambda item: int(item[0]))) or "n/a")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:
-    """The README's generated results block, markers included: the shipped default policies (:data:`README_GROUPS`,
+    """The README's generated results block, markers included: the shipped default policies (``README_GROUPS``,
     5 seeds each); the other variants (residual, direct, randomized plants, recipe trials) are on the docs."""
     table = results_table(over_seeds, include=README_GROUPS, env_ids=trained_env_ids(over_seeds, models))
     return "\n".join([README_START, table, README_END])
