@@ -65,6 +65,7 @@ def test_wrapper_rescales_only_the_tracking_term_by_the_tasks_factor():
             assert infos[i]["step_iae_rad_s"] == infos_w[i]["step_iae_rad_s"]  # the same episode underneath
             factor = wrapped.factor(infos[i]["task_dtheta_deg"], infos[i]["task_mass_kg"])
             expected = r_raw[i] - 100.0 * infos[i]["step_iae_rad_s"] * (factor - 1.0)
+            # same run, same machine: the only difference is the float32 of SB3's reward arrays (~6e-8 relative)
             assert r_wrapped[i] == pytest.approx(expected, rel=1e-5, abs=1e-9)
             seen_done |= "terminal_observation" in infos[i]
     assert seen_done

@@ -231,7 +231,7 @@ def algorithm_trial(config: dict[str, Any], setup: dict[str, Any]) -> None:
     seed = setup["seed"]
     env = training.make_vec_env(setup["env_id"], 1, seed, env_kwargs, "dummy")
     # the recipe's reward wrapper, as train.py applies it (the training env only)
-    env = training.envs.wrap_training_env(env, wrapper, setup["env_id"], env_kwargs, "the sweep's hyperparameters")
+    env = training.envs.apply_vec_env_wrapper(env, wrapper, setup["env_id"], env_kwargs, "the sweep's hyperparameters")
     if normalize:
         from stable_baselines3.common.vec_env import VecNormalize
 

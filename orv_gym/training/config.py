@@ -283,7 +283,7 @@ class RunConfig:
     hyperparams_file: str
     versions: dict[str, str] = field(default_factory=dict)
     started: str = ""
-    #: the Zoo's ``vec_env_wrapper`` of the hyperparameter file (the training env only), as written there
+    #: the Zoo's ``vec_env_wrapper`` of the hyperparameter file (training and evaluation envs), as written there
     vec_env_wrapper: Any = None
 
     def to_json(self) -> dict[str, Any]:

@@ -73,7 +73,7 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]
     )
 
 
-def wrap_training_env(env, wrapper: Any, env_id: str, env_kwargs: dict[str, Any], where: str):
+def apply_vec_env_wrapper(env, wrapper: Any, env_id: str, env_kwargs: dict[str, Any], where: str):
     """``env`` in the hyperparameters' ``vec_env_wrapper`` (the Zoo's key; None: unchanged)."""
     resolved = vec_env_wrapper(wrapper, where)
     if resolved is None:
@@ -100,8 +100,8 @@ def build_envs(config: RunConfig):
     # the reward wrapper on both, as the Zoo does (SB3 syncs VecNormalize through wrapper chains of one shape);
     # the periodic evaluation's record (eval/tracking.json) is the env's IAE and efficiency from the infos
     where = f"{config.out}/config.json"
-    env = wrap_training_env(env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
-    eval_env = wrap_training_env(eval_env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
+    env = apply_vec_env_wrapper(env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
+    eval_env = apply_vec_env_wrapper(eval_env, config.vec_env_wrapper, config.env_id, config.env_kwargs, where)
     if config.normalize:
         env = VecNormalize(env, **config.normalize)
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False,

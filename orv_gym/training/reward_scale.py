@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -50,13 +50,17 @@ class IAETable:
     rises_deg: np.ndarray
     masses_kg: np.ndarray
     best_iae: np.ndarray  # (len(rises), len(masses))
+    _log_iae: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_log_iae", np.log(self.best_iae))  # once, not at every lookup
 
     @property
     def geometric_mean(self) -> float:
-        return float(np.exp(np.mean(np.log(self.best_iae))))
+        return float(np.exp(np.mean(self._log_iae)))
 
     def __call__(self, rise_deg: float, mass_kg: float) -> float:
-        log_iae = np.log(self.best_iae)
+        log_iae = self._log_iae
         r = float(np.clip(rise_deg, self.rises_deg[0], self.rises_deg[-1]))
         m = float(np.clip(mass_kg, self.masses_kg[0], self.masses_kg[-1]))
         i = _cell(self.rises_deg, r)
@@ -160,10 +164,21 @@ class BaselineNormalizedTracking(VecEnvWrapper):
         self.tracking_weight = float(env_kwargs.get("reward_tracking", 100.0))
         self.table = table if table is not None else baseline_iae_table(env_id, env_kwargs)
         self.iae_scale = self.table.geometric_mean
+        # per sub-env: the last task seen and its factor (the task holds for a whole episode, so the table is
+        # looked up once per episode rather than at every step)
+        self._task_factor: list[tuple[float, float, float] | None] = [None] * self.num_envs
 
     def factor(self, rise_deg: float, mass_kg: float) -> float:
         """The tracking weight's factor on a task: ``iae_scale / best_iae``, clipped."""
         return float(np.clip(self.iae_scale / self.table(rise_deg, mass_kg), *self.clip))
+
+    def _factor_of(self, i: int, info: dict[str, Any]) -> float:
+        rise, mass = float(info["task_dtheta_deg"]), float(info["task_mass_kg"])
+        cached = self._task_factor[i]
+        if cached is None or cached[0] != rise or cached[1] != mass:
+            cached = (rise, mass, self.factor(rise, mass))
+            self._task_factor[i] = cached
+        return cached[2]
 
     def reset(self):
         return self.venv.reset()
@@ -175,6 +190,5 @@ class BaselineNormalizedTracking(VecEnvWrapper):
             step_iae = float(info["step_iae_rad_s"])
             if not math.isfinite(step_iae):  # a failed step: the env already charged the failure
                 continue
-            factor = self.factor(float(info["task_dtheta_deg"]), float(info["task_mass_kg"]))
-            rewards[i] -= self.tracking_weight * step_iae * (factor - 1.0)
+            rewards[i] -= self.tracking_weight * step_iae * (self._factor_of(i, info) - 1.0)
         return obs, rewards, dones, infos
