@@ -13,22 +13,40 @@
 #    -> docs/results/learned/robustness/
 # The best fixed k_th of each valve on -v1: docs/results/learned/search/kth_<valve>_best.json.
 set -euo pipefail
+# the best fixed k_th of a valve on -v1, read from the search's result file (3 decimals: the policy labels of the
+# committed results, baseline:kth=0.907 for 0.9073...)
+best_kth() {
+  python -c 'import json, sys; print("%.3f" % json.load(open(sys.argv[1]))["best"]["params"]["kth"])' \
+    "docs/results/learned/search/kth_$1_best.json"
+}
 M=agents/models
-KO=0.907
-KM=0.730
+KO=$(best_kth orv)
+KM=$(best_kth mvs)
 refs=(--reference-kth "orv=$KO" "mvs=$KM")
 parts=("$@")
 [ ${#parts[@]} -gt 0 ] || parts=(test reference units3 robustness)
 wants() { [[ " ${parts[*]} " == *" $1 "* ]]; }
 
+# the per-task k_th table (docs/results/yardsticks/kth_table_<valve>_n<units>.npz, benchmarks/kth_table.py) and its
+# family over the energy weights the table was tuned for (its frontier), read from the ORV's table file
+table_family() {
+  python -c 'import sys; from orv_gym.yardsticks.table import KthTable, shipped_table_path
+t = KthTable.load(shipped_table_path("orv", int(sys.argv[1])))
+print(",".join(["baseline:kth=table"] + [f"baseline:kth=table,weight={w:g}" for w in t.energy_weights
+                                         if abs(w - t.reward_energy) > 1e-15]))' "$1"
+}
+# the per-task bound (benchmarks/bound.py): the normalized scores in over_seeds.json (evaluate.py --bound)
+bound_of() { local f="docs/results/yardsticks/bound_n$1.json"; [ -f "$f" ] && echo "--bound $f" || true; }
+
 if wants test; then
-  policies="baseline:kth=$KO,baseline:kth=$KM"
+  policies="baseline:kth=$KO,baseline:kth=$KM,$(table_family 2)"
   for group in orv_threshold mvs_threshold orv_threshold_absolute mvs_threshold_normalized orv_residual mvs_residual \
                orv_direct mvs_direct; do
     policies+=",$M/$group"
   done
-  python evaluate.py --policies "$policies" --grid test "${refs[@]}" --frontier --plots --no-progress --workers 2 \
-    --out docs/results/learned
+  # shellcheck disable=SC2046
+  python evaluate.py --policies "$policies" --grid test "${refs[@]}" --frontier $(bound_of 2) --plots --no-progress \
+    --workers 2 --out docs/results/learned
 fi
 
 # the median seed of each group, from the test grid's statistics
@@ -43,8 +61,9 @@ if wants reference; then
 fi
 
 if wants units3; then
-  python evaluate.py --units 3 --policies "baseline:kth=$KO,baseline:kth=$KM,$M/orv_threshold_units3,$M/mvs_threshold_units3" \
-    --grid test_units3 "${refs[@]}" --frontier --plots --no-progress --workers 2 --out docs/results/learned/units3
+  # shellcheck disable=SC2046
+  python evaluate.py --units 3 --policies "baseline:kth=$KO,baseline:kth=$KM,$(table_family 3),$M/orv_threshold_units3,$M/mvs_threshold_units3" \
+    --grid test_units3 "${refs[@]}" --frontier $(bound_of 3) --plots --no-progress --workers 2 --out docs/results/learned/units3
 fi
 
 if wants robustness; then

@@ -12,12 +12,19 @@
 #   python sweep.py --target baseline --valve orv --param kth=0.2:1.0 --trials 32 --scheduler none --train-algo ppo
 # (docs/results/learned/search/kth_<valve>_best.json).
 set -euo pipefail
+# the best fixed k_th of a valve on -v1, read from the search's result file (3 decimals: the policy labels of the
+# committed results, baseline:kth=0.907 for 0.9073...)
+best_kth() {
+  python -c 'import json, sys; print("%.3f" % json.load(open(sys.argv[1]))["best"]["params"]["kth"])' \
+    "docs/results/learned/search/kth_$1_best.json"
+}
 valve="${1:?usage: train_learned.sh orv|mvs}"
 case "$valve" in
-  orv) env=orv_gym/ORVArm-v1; kth=0.907 ;;
-  mvs) env=orv_gym/MVSArm-v1; kth=0.730 ;;
+  orv) env=orv_gym/ORVArm-v1 ;;
+  mvs) env=orv_gym/MVSArm-v1 ;;
   *) echo "train_learned.sh: valve must be orv or mvs, got '$valve'" >&2; exit 2 ;;
 esac
+kth=$(best_kth "$valve")
 common=(--env "$env" --algo ppo --vec-env batched --eval-freq 25000 --save-freq 100000 --no-progress)
 robust='{"randomize": {"tip_mass": [0.9, 1.1], "precharge_pressure": [0.9, 1.1], "bulk_modulus": [0.8, 1.2], "nominal_flow": [0.9, 1.1]}, "obs_noise": {"angle_rad": 0.0001, "pressure_pa": 5000.0}}'
 

@@ -18,6 +18,12 @@ compile events (``numba.core.event``, "numba:compile") to list the
 functions compiled and the seconds spent in each top-level compilation
 (nested compilations are inside their caller's time).
 
+Every part records its child process's CPU seconds (user + system, from
+``resource.getrusage``) beside its wall time, and the load average when it
+started: on the shared 2-core machine the wall times move with the other
+jobs, the CPU seconds much less (an idle machine's wall time is about the CPU
+time; the compile step is single-threaded).
+
 Then, each on its own empty cache, two ``SubprocVecEnv`` workers (SB3's
 default start method) reset and stepped once: as SB3's ``make_vec_env``
 builds them (every worker compiles at the same time), and as
@@ -30,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -93,34 +100,49 @@ if __name__ == "__main__":
 """
 
 
+def _child_cpu_s() -> float:
+    """User + system CPU seconds of this process's finished children so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _timed_child(cmd: list[str], env: dict) -> tuple[subprocess.CompletedProcess, dict]:
+    """Run ``cmd`` to its end: the process, and its wall and CPU seconds and the load average at its start."""
+    load = [round(v, 2) for v in os.getloadavg()]
+    cpu0 = _child_cpu_s()
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    return proc, {"process_wall_s": round(time.perf_counter() - t0, 2), "process_cpu_s": round(_child_cpu_s() - cpu0, 2),
+                  "load_average_at_start": load}
+
+
 def pool(how: str, env_id: str, cache: str | None = None) -> dict:
     """Two SubprocVecEnv workers reset and stepped once, on ``cache`` (default: a new, empty one)."""
     with tempfile.TemporaryDirectory(prefix="numba-cold-") as fresh:
         script = Path(fresh) / "pool_child.py"
         script.write_text(POOL)
         env = {**os.environ, "NUMBA_CACHE_DIR": cache or fresh, "PYTHONPATH": str(REPO)}
-        proc = subprocess.run([sys.executable, str(script), how, env_id], cwd=REPO, env=env, capture_output=True,
-                              text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+        proc, timing = _timed_child([sys.executable, str(script), how, env_id], env)
+    # process_cpu_s includes the workers' (reaped by the pool's parent before it exits)
+    return {**json.loads(proc.stdout.strip().splitlines()[-1]), **timing}
 
 
 def precompile(cache: str, version: str) -> dict:
     """The install's compile step (``python -m orv_gym.precompile``) on ``cache``: its wall time."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "orv_gym.precompile", "--versions", version], cwd=REPO, env=env,
-                          capture_output=True, text=True, check=True)
-    return {"wall_s": round(time.perf_counter() - t0, 2), "output": proc.stdout.strip().splitlines()}
+    args = ["--versions", version] if version else []
+    proc, timing = _timed_child([sys.executable, "-m", "orv_gym.precompile", *args], env)
+    return {"wall_s": timing["process_wall_s"], "cpu_s": timing["process_cpu_s"],
+            "load_average_at_start": timing["load_average_at_start"], "versions": version or "all (the default)",
+            "output": proc.stdout.strip().splitlines()}
 
 
 def run(cache: str, env_id: str) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", CHILD, env_id], cwd=REPO, env=env, capture_output=True, text=True,
-                          check=True)
+    proc, timing = _timed_child([sys.executable, "-c", CHILD, env_id], env)
     row = json.loads(proc.stdout.strip().splitlines()[-1])
     row = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}
-    row["process_wall_s"] = round(time.perf_counter() - t0, 2)
+    row.update(timing)
     row["note_printed"] = "compiling the simulation with numba" in proc.stderr
     top = [c for c in row["compiles"] if c["depth"] == 0]
     row["top_level_compiles"] = sorted(top, key=lambda c: -c["s"])
@@ -145,11 +167,15 @@ def main(argv=None) -> None:
         data["precompile"] = precompile(cache, args.env_version)
         data["after_precompile"] = run(cache, env_id)
         data["subproc_pools"] = {"orv_gym_make_vec_env_2_workers_after_precompile": pool("orv_gym", env_id, cache)}
+    # the install's compile step as it runs by default: every registered version
+    with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+        data["precompile_all_versions"] = precompile(cache, None)
     data["subproc_pools"].update({"sb3_make_vec_env_2_workers_cold": pool("sb3", env_id),
                                   "orv_gym_make_vec_env_2_workers_cold": pool("orv_gym", env_id)})
     data["load_average_end"] = list(os.getloadavg())
     print(data["subproc_pools"])
-    print("precompile", data["precompile"]["wall_s"], "s")
+    print("precompile", data["precompile"]["wall_s"], "s", data["precompile"]["cpu_s"], "s CPU; all versions",
+          data["precompile_all_versions"]["wall_s"], "s")
     for name in ("cold", "warm", "after_precompile"):
         print(name, {k: v for k, v in data[name].items() if k != "top_level_compiles"})
     for c in data["cold"]["top_level_compiles"][:10]:

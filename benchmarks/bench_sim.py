@@ -1,4 +1,4 @@
-"""Speed of the simulation core (fast ROS2 path, closed loop, reference Radau path).
+"""Speed of the simulation core (the fast path's default loop, closed loop, reference Radau path).
 
 Read top to bottom; every number in the output JSON is produced by one of the
 numbered sections below.
@@ -61,13 +61,15 @@ import scipy  # noqa: E402
 from _common import load_average, source_fingerprint, write_json  # noqa: E402
 from numba import njit  # noqa: E402
 
-from orv_gym.integrate.fast import FastIntegrator, advance  # noqa: E402
+from orv_gym.integrate.fast import DEFAULT_METHOD, METHODS, FastIntegrator, advance_method  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
 from orv_gym.model.initial import initial_state  # noqa: E402
 from orv_gym.params import SolverParams, preset  # noqa: E402
 from orv_gym.simulation import REFERENCE_CASE, condition_grid, simulate_arm  # noqa: E402
 
 TARGET_US_PER_STEP = 20.0
+# the loop FastIntegrator runs by default (SolverParams().method), as a compile-time constant of replay_compiled
+LOOP_CODE = METHODS.index(DEFAULT_METHOD)
 VALVES = ("orv", "mvs")
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_sim.json"
 
@@ -161,7 +163,7 @@ def replay_compiled(y, quad, commands, steps, dt, h_max, *scratch):
     total = 0
     worst = 0
     for i in range(steps):
-        st, n = advance(y, quad, commands[i], dt, h_max, *scratch)
+        st, n = advance_method(LOOP_CODE, y, quad, commands[i], dt, h_max, *scratch)
         total += n
         if st > worst:
             worst = st
@@ -169,15 +171,15 @@ def replay_compiled(y, quad, commands, steps, dt, h_max, *scratch):
 
 
 def integrator_scratch(integ: FastIntegrator) -> tuple:
-    """The arguments FastIntegrator.advance passes to ``advance`` after h_max, read off its signature.
+    """The arguments FastIntegrator.advance passes to its loop after h_max, read off ``advance_method``'s signature.
 
-    ``advance(y, quad, u, dt, h_max, <rest>)``: each name in <rest> is the
-    integrator's attribute ``_<name>`` (``p`` is ``params``), so this follows
-    the integrator's scratch buffers if they change.
+    ``advance_method(method, y, quad, u, dt, h_max, <rest>)``: each name in
+    <rest> is the integrator's attribute ``_<name>`` (``p`` is ``params``), so
+    this follows the integrator's scratch buffers if they change.
     """
-    names = list(inspect.signature(advance.py_func).parameters)
+    names = list(inspect.signature(advance_method).parameters)[1:]
     if names[:5] != ["y", "quad", "u", "dt", "h_max"]:
-        raise RuntimeError(f"unexpected signature of integrate.fast.advance: {names}")
+        raise RuntimeError(f"unexpected signature of integrate.fast.advance_method: {names}")
     return tuple(integ.params if n == "p" else getattr(integ, "_" + n) for n in names[5:])
 
 

@@ -342,7 +342,7 @@ class ControllerParams:
 
 
 # the fast path's loops by name (orv_gym.integrate.fast.METHODS, kept equal by a test)
-SOLVER_METHODS = ("ros2", "known_spool", "exact_spool")
+SOLVER_METHODS = ("ros2", "exact_spool")
 
 
 @dataclass(frozen=True)
@@ -354,8 +354,7 @@ class SolverParams:
     input change). ``tolerance`` scales the per-state error scales of
     :func:`orv_gym.integrate.fast.error_scale`. ``method``: the fast path's
     loop (``orv_gym.integrate.fast.METHODS``): "exact_spool" (the default, the
-    ``-v1`` envs' solver), "ros2" (the ``-v0`` envs' solver) or "known_spool"
-    (tried and not adopted; docs/model.md §9). Defaults chosen by the
+    ``-v1`` envs' solver) or "ros2" (the ``-v0`` envs' solver). Defaults chosen by the
     fast-vs-reference agreement study in docs/model.md.
     """
 

@@ -12,9 +12,13 @@ compiles again, correctly). Editing the model or the solvers makes the
 affected entries stale; rerun this command (or let the first use compile).
 
 What is compiled: for every registered env version, the env step kernel of
-its solver (single env, and with ``vector`` the batched kernels, serial and
-threaded), the observation, and with ``simulate`` the fast path's loop and
-the baseline controller as :func:`orv_gym.simulation.simulate_arm` calls them.
+its solver (one compiled env step per solver loop, which the single env and,
+with ``vector``, the batched kernel call; the threaded batch runs the serial
+kernel on blocks of rows, nothing more to compile), the observation, and with
+``simulate`` what :func:`orv_gym.simulation.simulate_arm` adds (the baseline
+controller's Python side and a thin entry to the loop the env kernels already
+compiled). ``benchmarks/bench_coldstart.py`` times it, and docs/performance.md
+("Cold start") says where the time goes.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ CSV_COLUMNS = (
     "dtheta_deg", "mass_kg", "period_s", "episodes",
     "iae", "iae_std", "efficiency", "dip_deg", "recruit_angle_deg", "recruit_angles_deg",
     "max_abs_error_deg", "max_lag_deg", "tracking_failed", "final_error_deg", "dwell_s", "reslack_count",
-    "late_error_deg", "work_j", "energy_in_j",
+    "late_error_deg", "work_j", "energy_in_j", "energy_supply_j", "episode_return",
     "status", "source",
 )
 

@@ -164,10 +164,11 @@ def test_window_ends_volume_and_area_vanish():
     l0 = mu.rest_length_m
     v_rest = volume(0.0, *args)
     a_rest = active_area(0.0, *args)
-    # braid straight, (1 - eps) cos(alpha0) = 1: V = 0 (about eps = -0.151 for Table 1)
+    # braid straight, (1 - eps) cos(alpha0) = 1: V = 0 (about eps = -0.151 for Table 1: the figure the model
+    # spec's section 2 and docs/model.md section 2 give, worked out from Table 1's muscle)
     assert mu.min_contraction_strain == pytest.approx(-0.151, abs=5e-4)
     assert abs(volume(mu.min_contraction_strain * l0, *args)) <= 1e-12 * v_rest
-    # eps_max = 1 - sqrt(b/a): A_eff = 0 (about 0.336 for Table 1)
+    # eps_max = 1 - sqrt(b/a): A_eff = 0 (about 0.336 for Table 1; the same two sources)
     assert mu.max_contraction_strain == pytest.approx(0.336, abs=5e-4)
     assert abs(active_area(mu.max_contraction_strain * l0, *args)) <= 1e-12 * a_rest
     # inside the window both are positive
@@ -737,6 +738,7 @@ def test_supply_pressure_gas_laws():
     assert supply_pressure(vsi, psi, vsi, patm, True) == pytest.approx(psi, rel=1e-14)
     assert supply_pressure(vsi, psi, vsi, patm, False) == pytest.approx(psi, rel=1e-14)
     assert supply_pressure(3.0e-4, psi, vsi, patm, True) > supply_pressure(3.0e-4, psi, vsi, patm, False)
+    # worked by hand: (760 + 101.325) kPa x 3.8 / 3.0 - 101.325 kPa = 989.687 kPa
     assert supply_pressure(3.0e-4, psi, vsi, patm, True) == pytest.approx(989.687e3, rel=1e-6)
 
 

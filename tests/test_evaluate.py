@@ -261,3 +261,45 @@ def test_study_paper_on_a_tiny_grid(tmp_path):
     assert sum(r["experiment"] == "qn_sweep" for r in rows) == 2 * 2 * 5  # laws x valves x Q_N
     assert {float(r["kth"]) for r in rows if r["experiment"] == "grid"} == {1.0, 0.95, 0.9, 0.85, 0.8, 0.6, 0.4}
     assert {r["controller"] for r in rows} == {"corrected", "study"}
+
+
+def test_spec_kinds_are_the_one_dispatch_point_of_the_spec_syntax(monkeypatch):
+    """A kind added to SPEC_KINDS is parsed by parse_policy and keeps its options in a --policies list."""
+    from orv_gym.evaluation import spec_parsing
+
+    built = []
+
+    def build(text, values):
+        built.append(values)
+        return evaluation.baseline_spec(values.get("kth", 1.0))
+
+    kind = spec_parsing.SpecKind("probe", {"kth": spec_parsing._kth_value, "mode": lambda text, v: v}, build,
+                                 "expected probe[:kth=K,mode=M]")
+    monkeypatch.setitem(spec_parsing.SPEC_KINDS, "probe", kind)
+    assert evaluation.split_policy_list("probe:mode=a,kth=0.5,baseline:kth=0.9,controller=study,x") == [
+        "probe:mode=a,kth=0.5", "baseline:kth=0.9,controller=study", "x"]
+    assert evaluation.parse_policy("probe:mode=a,kth=0.5,kth=0.6").kth == 0.6  # the last value of an option
+    assert built[-1] == {"mode": "a", "kth": 0.6}
+    with pytest.raises(evaluation.EvaluationError, match=r"policy spec 'probe:nope=1': expected probe"):
+        evaluation.parse_policy("probe:nope=1")
+    with pytest.raises(evaluation.EvaluationError, match=r"policy spec 'probe:kth=x': k_th 'x' is not a number"):
+        evaluation.parse_policy("probe:kth=x")
+    # anything that is no kind's name is a path
+    assert spec_parsing.spec_kind("probes:kth=1") is None and spec_parsing.spec_kind("baseline").name == "baseline"
+    with pytest.raises(evaluation.EvaluationError, match="policy path 'probes' does not exist"):
+        evaluation.parse_policy("probes")
+
+
+def test_the_report_helpers_format_one_way():
+    from orv_gym.evaluation.formatting import iqm_ci_text, markdown_table
+    from orv_gym.evaluation.row_values import condition_key, number, row_conditions_float
+
+    assert markdown_table(("a", "b"), [(1, "x"), (2.5, None)]) == "| a | b |\n|---|---|\n| 1 | x |\n| 2.5 | None |"
+    stats = {"ratio_iqm": 0.5, "ratio_ci95": [0.25, float("nan")]}
+    assert iqm_ci_text(stats, "ratio", ".3f") == "0.500 [0.250, n/a]"
+    assert iqm_ci_text({"d_iqm": 0.0, "d_ci95": [-0.01, 0.02]}, "d", "+.4f") == "+0.0000 [-0.0100, +0.0200]"
+    rows = [{"dtheta_deg": "20.0", "mass_kg": "2.2"}, {"dtheta_deg": 20, "mass_kg": 2.2}, {"dtheta_deg": 5.0,
+                                                                                         "mass_kg": 1}]
+    assert condition_key(rows[0]) == condition_key(rows[1]) == (20.0, 2.2)
+    assert row_conditions_float(rows) == [(5.0, 1.0), (20.0, 2.2)]
+    assert number("0.25") == 0.25 and all(np.isnan(number(v)) for v in (None, "", "n/a"))

@@ -125,13 +125,14 @@ def test_smooth_commands_agree_and_conserve(valve):
 
     params = preset("default", valve_type=valve)
     result = simulate_arm(params, solver_params=SolverParams(method=METHOD))
-    default = simulate_arm(params)
+    other = simulate_arm(params, solver_params=SolverParams(method="ros2"))  # the -v0 loop (the default is METHOD)
     assert result.status == "ok"
     error, throughput = fluid_balance_error(params, result)
     assert error < FAST_BALANCE_TOLERANCE * throughput
-    # measured against the reference (benchmarks/agreement.py, agreement_variants): 0.002-0.010 deg,
-    # the default path 0.0001-0.0015 deg
-    assert np.degrees(np.abs(result.trajectory.angle - default.trajectory.angle)).max() < 0.02
+    # each loop's largest angle difference to the reference path on smooth commands is a few thousandths of a
+    # degree (benchmarks/agreement.py -> benchmarks/results/agreement.json, "smooth"; docs/performance.md):
+    # 0.02 deg between the two leaves room for another CPU and plant
+    assert np.degrees(np.abs(result.trajectory.angle - other.trajectory.angle)).max() < 0.02
 
 
 def test_same_inputs_give_bit_identical_runs():

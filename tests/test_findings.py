@@ -124,6 +124,8 @@ def test_the_default_preset_shows_the_findings_the_docs_say_it_shows(default_row
 def test_the_reference_case_keeps_the_recruitment_facts(default_rows):
     facts = recruitment_facts(default_rows)
     orv, mvs = facts["orv"], facts["mvs"]
+    # the study's facts (-13 deg recruitment, a 2 deg dip for the ORV): benchmarks/results/calibration.json,
+    # "study_facts"; the tolerances are docs/model.md section 7's acceptance bounds
     assert orv["recruit_angle_deg"] == pytest.approx(-13.0, abs=0.5)
     assert mvs["recruit_angle_deg"] == pytest.approx(-13.0, abs=0.5)
     assert orv["dip_deg"] == pytest.approx(2.0, abs=0.5)

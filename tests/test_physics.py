@@ -205,7 +205,8 @@ def test_bench_pressurizes_in_sequence_with_crossflow_dip():
     i_open = int(np.argmax(tr.spool[:, 0] > 2 * w))
     assert p1[i_open:i_open + 500].min() < p1[i_open - 1] - 2e3
     assert ps[i_open:i_open + 500].min() < ps[i_open - 1] - 2e3
-    # both converge to the supply pressure
+    # both converge to the supply pressure: the bench source is regulated at 207 kPa (the study's bench, the
+    # model spec's section 8 and docs/model.md section 6; preset('bench').power.precharge_pressure_pa)
     assert p1[-1] == pytest.approx(207e3, rel=5e-3)
     assert p2[-1] == pytest.approx(207e3, rel=5e-3)
 

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import cross_machine_rel_tolerance
 
 from orv_gym import metrics as M
 from orv_gym.params import ControllerParams, ParameterError, SolverParams, preset
@@ -36,12 +37,20 @@ def corrected():
 # --- the study's printed law is kept exactly -----------------------------------
 
 
-@pytest.mark.parametrize("valve, iae", [("orv", 0.00752766681250405), ("mvs", 0.007374253722667527)])
-def test_study_law_reproduces_the_previous_reference_case_iae(valve, iae):
-    # "g761" is the previous default plant (dp_N = 3.5 MPa); the IAE is the one
-    # the study's law gave there before the corrected law existed, with the solver of
-    # that time (ros2 at 4 substeps, the -v0 envs' loop; bit-identical since, so kept to 1e-9)
-    assert run(valve, law="study", name="g761", method="ros2", substeps=4)["iae"] == pytest.approx(iae, abs=1e-9)
+# The study's law on "g761", the previous default plant (dp_N = 3.5 MPa), before the corrected law existed:
+# iae_rad_s of the "is_default" rows of benchmarks/results/calibration.json at commit e153317 (the parent of
+# 9cba155, which replaced those rows; `git show e153317:benchmarks/results/calibration.json`), with the solver
+# of that time (ros2 at 4 substeps, the -v0 envs' loop). Recorded by another run (and machine), so compared
+# within the measured cross-CPU bound of the baseline (benchmarks/reproducibility.py ->
+# benchmarks/results/reproducibility.json, bounds["baseline"]); on one machine the run is bit-identical.
+STUDY_LAW_G761_IAE = {"orv": 0.00752766681250405, "mvs": 0.007374253722667527}
+
+
+@pytest.mark.machine_sensitive
+@pytest.mark.parametrize("valve", VALVES)
+def test_study_law_reproduces_the_previous_reference_case_iae(valve):
+    iae = run(valve, law="study", name="g761", method="ros2", substeps=4)["iae"]
+    assert iae == pytest.approx(STUDY_LAW_G761_IAE[valve], rel=cross_machine_rel_tolerance("baseline"), abs=0.0)
 
 
 def test_unknown_controller_law_is_refused_by_name():
@@ -94,11 +103,13 @@ def test_solvers_agree_on_the_recruitment_metrics(corrected, valve):
 
 @pytest.mark.parametrize("valve", VALVES)
 def test_recruitment_at_about_minus_13_degrees(corrected, valve):
+    # the study's fact (benchmarks/results/calibration.json, "study_facts"), within docs/model.md section 7's bound
     (angle,) = corrected[valve, "fast"]["recruit_angles_deg"]
     assert abs(angle - (-13.0)) <= 0.5
 
 
 def test_the_orv_dips_about_two_degrees(corrected):
+    # the study's fact (benchmarks/results/calibration.json, "study_facts"), within docs/model.md section 7's bound
     assert abs(corrected["orv", "fast"]["dip_deg"] - 2.0) <= 0.5
 
 

@@ -1,4 +1,7 @@
-"""The PIL frame renderer of the envs (orv_gym.envs.rendering), headless."""
+"""The PIL frame renderer of the envs (orv_gym.envs.rendering), headless.
+
+Its cost per frame is measured by ``benchmarks/bench_render.py`` (section ``draw``), not here.
+"""
 
 from __future__ import annotations
 
@@ -125,6 +128,7 @@ def test_draw_accepts_defaults_and_other_plant_params(system):
 
 
 def test_pickles_before_show(system):
+    # can-fail: np.testing.assert_array_equal raises when a pickled renderer draws another frame
     params, y = system
     r = ArmRenderer(params, human=True)
     first = draw(r, params, y)  # caches built
@@ -160,15 +164,3 @@ def test_show_and_close_headless(agg, system):
     r.close()  # idempotent
     r.show(f1, 0.01)  # a new figure after close
     r.close()
-
-
-def test_draw_time(system):
-    params, y = system
-    r = ArmRenderer(params)
-    draw(r, params, y)  # warm up (compilation, background)
-    reps = 50
-    t0 = time.perf_counter()
-    for k in range(reps):
-        r.draw(y, params, TASK, 0.01 * k)
-    per_frame = (time.perf_counter() - t0) / reps
-    print(f"\n{params.valve_type} n={params.n_units}: draw {per_frame * 1e3:.2f} ms per frame")

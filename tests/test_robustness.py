@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from helpers import IDS, INF_WHEN_NEUTRAL, MODES, MVS, NOISE, ORV, RANDOMIZE
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import orv_gym  # noqa: F401  (registers the envs)
@@ -109,14 +109,12 @@ bad_values = st.one_of(
 )
 
 
-# known package bug, pinned by test_braid_angle_of_the_wrong_type_is_a_parameter_error below
 BRAID = "muscle.rest_braid_angle_rad"
 
 
 @PROPERTY
 @given(name=st.sampled_from(sorted(NUMERIC_FIELDS)), value=bad_values)
 def test_any_override_validates_or_names_the_field(name, value):
-    assume(not (name == BRAID and not isinstance(value, (int, float))))
     params = _check_validation({name: value})
     default, optional = NUMERIC_FIELDS[name]
     not_a_number = isinstance(value, (bool, str, list, dict)) or (value is None and not optional)

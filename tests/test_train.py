@@ -122,7 +122,8 @@ def test_clear_errors(tmp_path, tiny_hyperparams, capsys, argv, message):
 def test_a_hyperparameter_the_algorithm_does_not_take_is_named(tmp_path, capsys):
     hp = tmp_path / "bad.yml"
     hp.write_text("default:\n  sac: {n_epochs: 64}\n")
-    code = train.main(["--hyperparams", str(hp), "--out", str(tmp_path / "x"), "--timesteps", "10", "--no-progress"])
+    code = train.main(["--algo", "sac", "--hyperparams", str(hp), "--out", str(tmp_path / "x"), "--timesteps", "10",
+                       "--no-progress"])
     assert code == 2
     assert "n_epochs" in capsys.readouterr().err
 

@@ -60,6 +60,8 @@ def test_each_version_runs_its_own_solver_unless_the_user_names_one():
 
 def test_the_v0_preset_is_spelled_out_not_the_dataclass_defaults():
     # equal today would be a coincidence of values: what matters is that v0 names every calibrated value
+    # (the first release's plant, CHANGELOG.md 0.1.0: Table 1, dp_N = 40 MPa, x_b0 = 14 mm, the min rule; the
+    # spec's pump displacement, docs/model.md section 5)
     v0 = preset("v0")
     assert (v0.valve.nominal_pressure_drop_pa, v0.arm.bundle_offset_m, v0.valve.crossflow_rule) == (40e6, 0.014, "min")
     assert v0.power.pump_displacement_m3_per_rad == 2.0e-7 and v0.muscle.rest_length_m == 0.1778

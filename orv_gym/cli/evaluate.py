@@ -28,17 +28,22 @@ import os
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from .. import evaluation
 from ..atomic_files import atomic_write_text
+from ..envs.base import ROBUST_OBS_NOISE, ROBUST_RANDOMIZE
 from ..envs.faults import NAMED_SCENARIOS
 from ..evaluation.frontier import FRONTIER_EXPERIMENT, FRONTIER_KTH_SWEEP, parse_kth_sweep, valve_frontiers
 from ..params import CONTROLLER_LAWS, LPM
-from ..plotting import write_plots
+from ..plotting import plot_frontier, plot_learning_curves, write_plots
+from ..sweeps import SweepError, backend, evaluate_ray
+from ..sweeps.evaluate_ray import without_backend_flags  # imports no Ray (only its run_jobs does)
 from ..tasks import KTH_SWEEP, QN_SWEEP_LPM
+from ..yardsticks.normalized import bound_returns, group_yardstick_scores, normalized_section
 from .arguments import integer
 
 
@@ -93,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frontier-kth", default=None, metavar="SWEEP",
                    help="the frontier's k_th sweep (implies --frontier): START:STOP:STEP ranges and/or values, e.g. "
                         "0.4:1:0.05,0.99")
+    p.add_argument("--bound", type=Path, default=None, metavar="BOUND_JSON",
+                   help="the per-task bound (benchmarks/bound.py's bound_<part>.json): adds to over_seeds.json and "
+                        "summary.md each seed group's normalized scores, the share of the gap from the best global "
+                        "k_th and from the per-task table (a baseline:kth=table policy) to the bound that it closes "
+                        "(needs --frontier for the global k_th; orv_gym.yardsticks.normalized)")
     p.add_argument("--episodes", type=integer(1), default=1, help="episodes per condition, averaged (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode's reset (default 0)")
     p.add_argument("--workers", type=integer(1), default=os.cpu_count() or 1,
@@ -150,6 +160,7 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
         parser.error("--study paper runs the baseline controller only; give no trained models with it")
     baselines = [s for s in specs if s.kind == "baseline"]
     learned = [s for s in specs if s.kind == "learned"]
+    tables = [s for s in specs if s.kind == "table"]
     # (controller law, k_th) of every baseline; --study paper runs both laws
     pairs: set[tuple[str, float]] = set()
     laws = CONTROLLER_LAWS if study else None
@@ -174,7 +185,9 @@ def resolve_policies(parser, args, conditions, valves, study: bool):
                      sorted(pairs, key=lambda p: (CONTROLLER_LAWS.index(p[0]), -p[1]))]
     except evaluation.EvaluationError as exc:
         parser.error(f"--kth: {exc}")
-    specs = evaluation.unique_labels(baselines + learned)
+    # a k_th table runs on the table's env version and bundle size (its file is checked against them)
+    tables = [replace(s, version=version, units=units) for s in tables]
+    specs = evaluation.unique_labels(baselines + tables + learned)
     checked = []
     for s in specs:
         try:
@@ -217,7 +230,7 @@ RANDOMIZED = "randomized"  # the experiment name of --randomized-plants rows
 
 def learning_curves(specs) -> dict[str, list]:
     """Per multi-seed group (and per single run): the seeds' validation-IAE curves from their run folders."""
-    from ..training import read_tracking
+    from ..training import read_tracking  # imports torch and SB3 (2 s): only with --plots and a learned policy
 
     curves: dict[str, list] = {}
     for spec, _valves in specs:
@@ -247,16 +260,54 @@ def reference_kths(parser, items: Sequence[str] | None, valves: Sequence[str]) -
     return {v: k for v, k in out.items() if v in valves}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    started = time.perf_counter()
-    from ..sweeps.evaluate_ray import without_backend_flags  # no Ray import
+@dataclass
+class Request:
+    """Step 1a: what the command line asks for, checked (a bad value has already exited 2)."""
 
+    args: argparse.Namespace
+    command: str  # the command as summary.md and the JSON files record it (no backend flags)
+    valves: list[str]
+    conditions: list[evaluation.Condition]
+    out: Path
+    study: bool  # --study paper
+    docs: Path  # where --study writes reproduction.md and figures/
+    fault_names: list[str]
+    frontier: bool
+    bound_records: list[dict[str, Any]] | None = None  # --bound's records (orv_gym.yardsticks.bound)
+
+
+@dataclass
+class Plan:
+    """Step 1b: the checked policies (models loaded once) and the frontier's sweep."""
+
+    specs: list[tuple[evaluation.PolicySpec, list[str]]]  # (policy, the valves it runs on)
+    notes: list[str]
+    references: dict[str, str]  # valve -> the label of the reference policy of the ratios
+    version: str  # the env version the baselines run on
+    sweep: list[float] = field(default_factory=list)  # the frontier's k_th values (empty without --frontier)
+    sweep_specs: list[tuple[evaluation.PolicySpec, list[str]]] = field(default_factory=list)
+
+
+@dataclass
+class Outcome:
+    """Step 3: the rows and trajectories of every job, and the statistics made of them."""
+
+    rows: list[dict[str, Any]]
+    trajectories: list[dict[str, Any]]
+    grid_rows: list[dict[str, Any]]
+    grid_traj: list[dict[str, Any]]
+    frontier_source: list[dict[str, Any]] | None  # the corrected baselines the frontiers are built from
+    frontiers: dict[str, evaluation.Frontier] | None
+    groups: list[dict[str, Any]]  # the over-seeds statistics (orv_gym.evaluation.over_seeds)
+    run_s: float  # wall time up to the end of the roll-outs
+    yardsticks: dict[str, Any] | None = None  # with --bound: per valve, the groups' normalized scores
+
+
+def read_request(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                 argv: Sequence[str] | None) -> Request:
+    """1a. The valves, conditions and output folders; any error exits 2 before anything is written."""
     command = "python evaluate.py " + " ".join(
         shlex.quote(a) for a in without_backend_flags(argv if argv is not None else sys.argv[1:]))
-
-    # 1. resolve everything: any error here exits 2 and nothing has been written
     valves = [v.strip().lower() for v in args.valves.split(",") if v.strip()]
     bad = [v for v in valves if v not in evaluation.VALVES]
     if bad or not valves:
@@ -283,89 +334,160 @@ def main(argv: Sequence[str] | None = None) -> int:
     if study and args.units not in (None, 2):
         parser.error("--study paper reproduces the study's bundle of two muscles: give no --units")
     frontier = args.frontier or args.frontier_kth is not None
-    specs, notes, references, version = resolve_policies(parser, args, conditions, valves, study)
+    bound_records = None
+    if args.bound is not None:
+        if study or not frontier:
+            parser.error("--bound scores the seed groups against the best global k_th: it goes with --frontier")
+        bound_records = read_bound_records(parser, args.bound)
+    return Request(args, command, valves, conditions, out, study, docs, fault_names, frontier=frontier,
+                   bound_records=bound_records)
+
+
+def read_bound_records(parser: argparse.ArgumentParser, path: Path) -> list[dict[str, Any]]:
+    """The records of a bound file (benchmarks/bound.py); a one-line error for a missing or malformed one."""
+    try:
+        data = json.loads(Path(path).read_text())
+        records = data["records"]
+        for r in records:
+            for key in ("valve", "units", "class", "reward_energy", "dtheta_deg", "mass_kg", "return"):
+                if key not in r:
+                    raise KeyError(key)
+            if not math.isfinite(float(r["return"])):
+                raise ValueError(f"a non-finite return at {r['valve']} {r['dtheta_deg']}/{r['mass_kg']}")
+    except FileNotFoundError:
+        parser.error(f"--bound: no file {str(path)!r}")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"--bound {str(path)!r} is not a bound file (benchmarks/bound.py): {type(exc).__name__}: {exc}")
+    return list(records)
+
+
+def yardstick_scores(request: Request, rows: Sequence[dict[str, Any]], grid_rows: Sequence[dict[str, Any]],
+                     groups: Sequence[dict[str, Any]], units: int) -> dict[str, Any]:
+    """3b. With --bound: per valve, every seed group's normalized scores (orv_gym.yardsticks.normalized)."""
+    records = request.bound_records or []
+    grid = set(evaluation.row_conditions_float(grid_rows))
+    out: dict[str, Any] = {}
+    for valve in request.valves:
+        seeds = {Path(g["group"]).name: {s["seed"]: s["policy"] for s in g["per_seed"]}
+                 for g in groups if g["valve"] == valve}
+        if not seeds:
+            continue
+        bound = {k: {c: v for c, v in bound_returns(records, valve, units, k).items() if c in grid}
+                 for k in ("valve", "kth")}
+        missing = sorted(grid - set(bound["valve"]))
+        if missing:
+            out[valve] = {"error": f"the bound file has no valve-command bound for {len(missing)} of the grid's "
+                                   f"conditions ({', '.join(f'{a:g}/{b:g}' for a, b in missing[:4])} ...)"}
+            continue
+        out[valve] = group_yardstick_scores(rows, seeds, valve, bound)
+    return out
+
+
+def plan_policies(parser: argparse.ArgumentParser, request: Request) -> Plan:
+    """1b. Every policy parsed and checked (models loaded once), and the frontier's sweep; errors exit 2."""
+    specs, notes, references, version = resolve_policies(parser, request.args, request.conditions, request.valves,
+                                                         request.study)
     if not specs:
         parser.error("no policy to evaluate on the requested valves")
-    sweep: list[float] = []
-    if frontier:
-        sweep, sweep_specs = frontier_specs(parser, args, specs, conditions, valves)
-    show = not args.no_progress
-    run_jobs = evaluation.run_jobs
-    if args.backend == "ray":
-        from ..sweeps import SweepError, backend, evaluate_ray
+    plan = Plan(specs, notes, references, version)
+    if request.frontier:
+        plan.sweep, plan.sweep_specs = frontier_specs(parser, request.args, specs, request.conditions,
+                                                      request.valves)
+    return plan
 
-        try:
-            backend.init(args.ray_address)
-        except SweepError as exc:
-            parser.error(str(exc))
-        run_jobs = evaluate_ray.run_jobs
 
-    # 2. run
+def job_runner(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Callable[..., Any]:
+    """1c. The backend's ``run_jobs``: this machine's process pool, or Ray (joined or started here)."""
+    if args.backend != "ray":
+        return evaluation.run_jobs
+    try:
+        backend.init(args.ray_address)
+    except SweepError as exc:
+        parser.error(str(exc))
+    return evaluate_ray.run_jobs
+
+
+def make_all_jobs(request: Request, plan: Plan) -> tuple[list[evaluation.Job], list[tuple[Callable, tuple]]]:
+    """2. The jobs of every experiment (grid, frontier sweep, faults, randomized plants, the study's Q_N sweep),
+    and the further calls to run on the same pool (the study's bench)."""
+    args, conditions, specs = request.args, request.conditions, plan.specs
+    common = {"episodes": args.episodes, "seed": args.seed, "workers": args.workers}
     traj_for = [evaluation.trajectory_condition(conditions)]
-    jobs = evaluation.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                       keep_randomization=args.keep_randomization, trajectories_for=traj_for)
-    if frontier:
-        jobs += evaluation.make_jobs(sweep_specs, conditions, episodes=args.episodes, seed=args.seed,
-                                     workers=args.workers, experiment=FRONTIER_EXPERIMENT)
-    for name in fault_names:
-        jobs += evaluation.make_jobs(specs, conditions, episodes=args.episodes, seed=args.seed, workers=args.workers,
-                            keep_randomization=args.keep_randomization, experiment=f"faults:{name}",
-                            env_extra={"faults": name})
+    jobs = evaluation.make_jobs(specs, conditions, **common, keep_randomization=args.keep_randomization,
+                                trajectories_for=traj_for)
+    if request.frontier:
+        jobs += evaluation.make_jobs(plan.sweep_specs, conditions, **common, experiment=FRONTIER_EXPERIMENT)
+    for name in request.fault_names:
+        jobs += evaluation.make_jobs(specs, conditions, **common, keep_randomization=args.keep_randomization,
+                                     experiment=f"faults:{name}", env_extra={"faults": name})
     if args.randomized_plants:
-        from ..envs.base import ROBUST_OBS_NOISE, ROBUST_RANDOMIZE
-
         jobs += evaluation.make_jobs(specs, conditions, episodes=args.randomized_plants, seed=args.seed,
                                      workers=args.workers, experiment=RANDOMIZED,
                                      env_extra={"randomize": ROBUST_RANDOMIZE, "obs_noise": ROBUST_OBS_NOISE})
-    extra = []
-    if study:
+    extra: list[tuple[Callable, tuple]] = []
+    if request.study:
         ref = evaluation.Condition(*evaluation.REFERENCE_CONDITION)
-        for base in (evaluation.baseline_spec(1.0, law, version) for law in CONTROLLER_LAWS):
+        for base in (evaluation.baseline_spec(1.0, law, plan.version) for law in CONTROLLER_LAWS):
             for q in QN_SWEEP_LPM:
                 jobs += evaluation.make_jobs(
-                    [(base, valves)], [ref], episodes=args.episodes, seed=args.seed, workers=1,
+                    [(base, request.valves)], [ref], episodes=args.episodes, seed=args.seed, workers=1,
                     experiment="qn_sweep", env_extra={"overrides": {"valve.nominal_flow_m3_s": q * LPM}},
                     trajectories_for=[ref] if base.controller == "corrected" else [],
                 )
-        if "orv" in valves:
+        if "orv" in request.valves:
             extra.append((evaluation.run_bench, ()))
-    results, extra_results = run_jobs(jobs, workers=args.workers, progress=show, extra=extra)
+    return jobs, extra
+
+
+def collect(results: Sequence[evaluation.JobResult], request: Request, plan: Plan, started: float) -> Outcome:
+    """3. The rows of every job, the valves' frontiers (with --frontier) and the over-seeds statistics."""
     rows = [r for res in results for r in res.rows]
     trajectories = [t for res in results for t in res.trajectories]
     grid_rows = [r for r in rows if r["experiment"] == "grid"]
     grid_traj = [t for t in trajectories if t["experiment"] == "grid"]
     run_s = time.perf_counter() - started
     frontier_source = frontiers = None
-    if frontier:
+    if request.frontier:
         sweep_rows = [r for r in rows if r["experiment"] == FRONTIER_EXPERIMENT]
         frontier_source = evaluation.frontier_rows(grid_rows, sweep_rows)
         try:
             frontiers = valve_frontiers(frontier_source, evaluation.row_conditions_float(grid_rows))
         except evaluation.FrontierError as exc:
-            notes.append(f"no baseline frontier: {exc}")
-    groups = evaluation.seed_groups(grid_rows, {v: evaluation.reference_of(references, v) for v in valves},
-                                    frontier_source)
+            plan.notes.append(f"no baseline frontier: {exc}")
+    groups = evaluation.seed_groups(grid_rows, {v: evaluation.reference_of(plan.references, v)
+                                                for v in request.valves}, frontier_source)
+    yardsticks = None
+    if request.bound_records is not None and groups:
+        yardsticks = yardstick_scores(request, rows, grid_rows, groups, plan.specs[0][0].n_units)
+    return Outcome(rows, trajectories, grid_rows, grid_traj, frontier_source, frontiers, groups, run_s, yardsticks)
 
-    # 3. write (atomic, each file complete or absent)
-    figures = write_plots(grid_rows, grid_traj, out) if args.plots else []
+
+def write_figures(request: Request, plan: Plan, outcome: Outcome) -> list[Path]:
+    """4a. The figures: --plots's, one frontier per valve, the learning curves (atomic writes)."""
+    out, frontiers = request.out, outcome.frontiers
+    figures = write_plots(outcome.grid_rows, outcome.grid_traj, out) if request.args.plots else []
     if frontiers:
-        from ..plotting import plot_frontier
-
         for valve, f in frontiers.items():
             path = out / f"frontier_{valve}.png"
-            plot_frontier(f.to_json(), [g for g in groups if g["valve"] == valve], path,
-                          f"{valve.upper()}: the baseline's k_th frontier on {len(conditions)} conditions")
+            plot_frontier(f.to_json(), [g for g in outcome.groups if g["valve"] == valve], path,
+                          f"{valve.upper()}: the baseline's k_th frontier on {len(request.conditions)} conditions")
             figures.append(path)
-    if args.plots and (curves := learning_curves(specs)):
-        from ..plotting import plot_learning_curves
-
+    if request.args.plots and (curves := learning_curves(plan.specs)):
         if plot_learning_curves(curves, out / "learning_curves.png"):
             figures.append(out / "learning_curves.png")
-    atomic_write_text(out / "results.csv", evaluation.csv_text(rows))
-    summary = evaluation.summary_markdown(grid_rows, notes, command=command, figures=figures, references=references,
-                                          frontier_rows=frontier_source if frontiers else None, frontier_sweep=sweep)
-    if fault_names:
-        summary += evaluation.faults_section(rows, fault_names, references)
+    return figures
+
+
+def summary_text(request: Request, plan: Plan, outcome: Outcome, figures: Sequence[Path]) -> str:
+    """4b. summary.md: the grid's tables, then the fault scenarios' and the randomized plants'."""
+    args, rows, references = request.args, outcome.rows, plan.references
+    summary = evaluation.summary_markdown(
+        outcome.grid_rows, plan.notes, command=request.command, figures=figures, references=references,
+        frontier_rows=outcome.frontier_source if outcome.frontiers else None, frontier_sweep=plan.sweep)
+    if outcome.yardsticks:
+        summary += normalized_section(outcome.yardsticks)
+    if request.fault_names:
+        summary += evaluation.faults_section(rows, request.fault_names, references)
     if args.randomized_plants:
         summary += evaluation.experiment_section(
             [r for r in rows if r["experiment"] == RANDOMIZED], f"Randomized plants ({args.randomized_plants} "
@@ -373,13 +495,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             "`orv_gym.envs.base.ROBUST_RANDOMIZE` drawn from the episode's seed, with the sensor noise of "
             "`ROBUST_OBS_NOISE` (the baseline reads the noisy sensors too and keeps the nominal model); per "
             "condition the metrics are averaged over the episodes.", references)
-    atomic_write_text(out / "summary.md", summary)
+    return summary
+
+
+def write_files(request: Request, plan: Plan, outcome: Outcome, jobs: Sequence[evaluation.Job],
+                results: Sequence[evaluation.JobResult], extra_results: Sequence[Any], started: float) -> list[Path]:
+    """4. Every output file (atomic, each complete or absent); returns their paths in the order printed."""
+    out, command, frontiers, groups = request.out, request.command, outcome.frontiers, outcome.groups
+    figures = write_figures(request, plan, outcome)
+    atomic_write_text(out / "results.csv", evaluation.csv_text(outcome.rows))
+    atomic_write_text(out / "summary.md", summary_text(request, plan, outcome, figures))
     written = [out / "results.csv", out / "summary.md", *figures]
     if frontiers:
         frontier_s = sum(res.wall_s for job, res in zip(jobs, results) if job.experiment == FRONTIER_EXPERIMENT)
+        first = plan.specs[0][0]
         atomic_write_text(out / "frontier.json", json.dumps({
-            "command": command, "sweep_kth": sweep, "env_version": specs[0][0].version, "units": specs[0][0].units,
-            "conditions": [list(c) for c in evaluation.row_conditions_float(grid_rows)],
+            "command": command, "sweep_kth": plan.sweep, "env_version": first.version, "units": first.units,
+            "conditions": [list(c) for c in evaluation.row_conditions_float(outcome.grid_rows)],
             "sweep_episodes_wall_s": frontier_s, "valves": {v: f.to_json() for v, f in frontiers.items()},
         }, indent=1))
         written.append(out / "frontier.json")
@@ -387,20 +519,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         data: dict[str, Any] = {"command": command, "groups": groups}
         if frontiers:
             data["frontiers"] = {v: f.to_json() for v, f in frontiers.items()}
+        if outcome.yardsticks:
+            data["yardsticks"] = outcome.yardsticks
         atomic_write_text(out / "over_seeds.json", json.dumps(data, indent=1))
         written.append(out / "over_seeds.json")
-    if study:
+    if request.study:
         bench = extra_results[0] if extra_results else None
-        doc = evaluation.write_study(rows, trajectories, bench, docs, conditions, valves, command,
-                                     wall_s=time.perf_counter() - started, version=version)
-        written += doc
-    total_s = time.perf_counter() - started
+        written += evaluation.write_study(outcome.rows, outcome.trajectories, bench, request.docs,
+                                          request.conditions, request.valves, command,
+                                          wall_s=time.perf_counter() - started, version=plan.version)
+    return written
 
-    print(evaluation.averaged_table(grid_rows, references))
+
+def print_summary(request: Request, plan: Plan, outcome: Outcome, jobs: Sequence[evaluation.Job],
+                  written: Sequence[Path], total_s: float) -> None:
+    """5. The tables on stdout, the notes, the counts and times, the files written."""
+    args, rows, references, groups = request.args, outcome.rows, plan.references, outcome.groups
+    print(evaluation.averaged_table(outcome.grid_rows, references))
     if groups:
         print("\nlearned policies over seeds\n" + evaluation.seed_table(groups))
-    if frontiers:
-        for valve, f in frontiers.items():
+    if outcome.frontiers:
+        for valve, f in outcome.frontiers.items():
             lo, hi = f.efficiency_range
             print(f"\n{valve.upper()} frontier: {len(f.pareto)} of {len(f.points)} k_th points Pareto-efficient, "
                   f"efficiency {lo:.4f}..{hi:.4f}")
@@ -409,15 +548,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.randomized_plants:
         print("\nrandomized plants")
         print(evaluation.averaged_table([r for r in rows if r["experiment"] == RANDOMIZED], references))
-    for name in fault_names:
+    for name in request.fault_names:
         print(f"\nfaults: {name}")
         print(evaluation.averaged_table([r for r in rows if r["experiment"] == f"faults:{name}"], references))
-    for n in notes:
+    for n in plan.notes:
         print(f"note: {n}")
     print(f"\n{len(rows)} rows from {sum(j.episodes * len(j.conditions) for j in jobs)} episodes "
-          f"on {args.workers} worker(s): simulated in {run_s:.1f} s, {total_s:.1f} s in all")
+          f"on {args.workers} worker(s): simulated in {outcome.run_s:.1f} s, {total_s:.1f} s in all")
     for w in written:
         print(f"wrote {w}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    # 1. resolve everything: any error here exits 2 and nothing has been written
+    request = read_request(parser, args, argv)
+    plan = plan_policies(parser, request)
+    run_jobs = job_runner(parser, args)
+    # 2. run
+    jobs, extra = make_all_jobs(request, plan)
+    results, extra_results = run_jobs(jobs, workers=args.workers, progress=not args.no_progress, extra=extra)
+    # 3. the rows and their statistics
+    outcome = collect(results, request, plan, started)
+    # 4. write (atomic, each file complete or absent)
+    written = write_files(request, plan, outcome, jobs, results, extra_results, started)
+    # 5. report
+    print_summary(request, plan, outcome, jobs, written, time.perf_counter() - started)
     return 0
 
 

@@ -1,14 +1,19 @@
 """Command line ``orv-train`` / ``python train.py``: train a Stable-Baselines3 agent on ORVArm / MVSArm.
 
-    orv-train --env orv_gym/ORVArm-v1 --algo sac --timesteps 200000 --seed 0 --out runs/orv_sac
+    python train.py                            # the README's recipe: PPO, the learned k_th schedule, batched envs
+    orv-train --algo sac --timesteps 200000 --seed 0 --out runs/orv_sac   # SAC's defaults: a residual policy
+    orv-train --env-kwargs action_mode=residual                           # PPO, residual mode
     orv-train --resume runs/orv_sac            # continue from the last checkpoint
     orv-train --algo sac --seeds 0-4 --backend ray --out runs/orv_sac_seeds   # 5 seeds on Ray (orv_gym.sweeps)
     tensorboard --logdir runs/orv_sac/tb
 
-Defaults per env id and algorithm ship with the package (orv_gym/hyperparams/<algo>.yml,
-the RL Zoo's layout, env kwargs included: the shipped defaults train a residual
-policy on top of the study's controller at a 5 ms agent period); --hyperparams
-takes such a file (the one rl_zoo3.train --conf-file reads) or a folder of them. The run folder gets the resolved
+With no arguments it trains what the README's learned-control results were trained with: PPO
+(orv_gym/hyperparams/ppo.yml) in threshold mode (every 5 ms the policy sets the baseline's priming
+threshold k_th) on orv_gym/ORVArm-v1, 500 000 steps on 8 arms stepped in one compiled call (--vec-env batched).
+Defaults per env id and algorithm ship with the package (orv_gym/hyperparams/<algo>.yml, the RL Zoo's
+layout, env kwargs included: PPO's train the learned k_th schedule, SAC's, TD3's and TQC's a residual
+policy on top of the baseline controller, all at a 5 ms agent period); --hyperparams takes such a file
+(the one rl_zoo3.train --conf-file reads) or a folder of them. The run folder gets the resolved
 config and library versions first, then TensorBoard logs, evaluations, atomic
 checkpoints (model, VecNormalize statistics, replay buffer) and the final and
 best models; see orv_gym.training.
@@ -23,18 +28,20 @@ from collections.abc import Sequence
 from .. import ENV_IDS
 from ..sweeps import SweepError
 from ..training import TrainingError, resume, train
+from ..training.config import DEFAULT_ALGO, DEFAULT_VEC_ENV
 from .arguments import integer
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default=ENV_IDS["orv"], help="env id (default: %(default)s, the latest version)")
-    p.add_argument("--algo", default="sac", help="ppo, sac, td3, ... (sb3-contrib's when installed)")
+    p.add_argument("--algo", default=DEFAULT_ALGO,
+                   help="ppo, sac, td3, ... (sb3-contrib's when installed; default: %(default)s, the README's recipe)")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: from the hyperparameters)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: from the hyperparameters)")
-    p.add_argument("--vec-env", choices=("dummy", "subproc", "batched"), default="dummy",
-                   help="dummy / subproc (SB3) or batched (all envs in one compiled call)")
+    p.add_argument("--vec-env", choices=("dummy", "subproc", "batched"), default=DEFAULT_VEC_ENV,
+                   help="batched (all envs in one compiled call; the default) or SB3's dummy / subproc")
     p.add_argument("--env-kwargs", default=None,
                    help="JSON object or k=v,k=v, merged over the hyperparameters' env_kwargs")
     p.add_argument("--hyperparams", default=None,

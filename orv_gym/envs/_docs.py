@@ -133,6 +133,14 @@ COMMON = """
       of video), 0.25 x at 5 ms; `render_fps=1/agent_dt` is real time. A frame costs about 4-7.5 ms
       (`benchmarks/bench_render.py`).
 
+    The arguments are checked once, when the env is made: a bad value raises `ValueError`
+    naming the setting and the value, an unknown keyword `TypeError`. The checked arguments
+    are `env.unwrapped.config`, a frozen `orv_gym.envs.config.EnvConfig` with one field per
+    argument (and `valve_type`), each resolved: the version's defaults filled in, `agent_dt`
+    the whole number of control periods the env runs, the task ranges and `randomize`
+    entries `(low, high)` tuples. `gym.make(config.env_id, **config.as_kwargs())` makes the
+    same env again.
+
     ## Vectorized
 
     * `gym.make_vec(id, num_envs=N, **kwargs)` (vectorization mode `"vector_entry_point"`, the

@@ -3,31 +3,29 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._compile_note import note_if_cold
 from ..controller import C_KTH, BaselineController
 from ..integrate.fast import METHODS, error_scale
 from ..model import layout as L
 from ..model.initial import initial_state
-from ..params import CONTROLLER_LAWS, PRESETS, ParameterError, SolverParams, SystemParams, preset
-from ..tasks import PAPER_RISES_DEG, RISE_PLACEMENTS, ArmTask, placed_task
-from ..versions import LATEST_VERSION, VERSIONS
+from ..params import ParameterError, SystemParams
+from ..tasks import ArmTask, placed_task
+from ..versions import VERSIONS
 from . import kernel as K
 from .buffers import StepBuffers, check_actions, info_template, step_info
-from .faults import BURST_PORTS, parse_faults
+from .config import DEFAULT_PREVIEW_S as DEFAULT_PREVIEW_S  # read from here by older code; lives with the config
+from .config import DEFAULT_RENDER_FPS, RENDER_MODES, EnvConfig
+from .faults import BURST_PORTS
 from .info import RANDOMIZABLE, episode_info
 from .observation import ObservationLayout
-from .ranges import positive_range
 from .settings import ArmActionSpace, env_settings
 
-ACTION_MODES = ("direct", "residual", "threshold")
-NOISE_KEYS = ("angle_rad", "pressure_pa")
 # The robustness setting of the learned-control results (docs/model.md, section 13): the plant drawn per
 # episode within +-10 % (tip mass, pre-charge, valve flow) and +-20 % (bulk modulus, the least known
 # parameter), and sensor noise of a 16-bit encoder's count (0.1 mrad, 0.006 deg) and 5 kPa on pressures.
@@ -36,193 +34,66 @@ ROBUST_RANDOMIZE: dict[str, tuple[float, float]] = {
     "tip_mass": (0.9, 1.1), "precharge_pressure": (0.9, 1.1), "bulk_modulus": (0.8, 1.2), "nominal_flow": (0.9, 1.1),
 }
 ROBUST_OBS_NOISE: dict[str, float] = {"angle_rad": 1e-4, "pressure_pa": 5e3}
-DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 THRESHOLD_KTH_MIN = 0.4  # the study's lowest k_th
-DEFAULT_RENDER_FPS = 50  # frames (one per agent step) per second of video: 20 x slowed at agent_dt = 1 ms
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """reward = -(tracking * ``|theta_ref - theta|`` dt + energy * supply energy + failure * terminated)."""
-
-    tracking_per_rad_s: float = 100.0
-    energy_per_j: float = 1.0e-3
-    failure: float = 1.0
+_ACTION_MODE_CODES = {"direct": K.MODE_DIRECT, "residual": K.MODE_RESIDUAL, "threshold": K.MODE_THRESHOLD}
 
 
 class MuscleArmEnv(gym.Env):
-    """Base class; see :class:`orv_gym.envs.orv_arm.ORVArmEnv` for the full documentation."""
+    """Base class; see :class:`orv_gym.envs.orv_arm.ORVArmEnv` for the full documentation.
+
+    The keyword arguments are the fields of :class:`orv_gym.envs.config.EnvConfig` (but ``valve_type``, the
+    class's own); the validated config is ``self.config``.
+    """
 
     # render_fps: the playback rate of the frames (one per agent step), set per env by the render_fps kwarg
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT_RENDER_FPS}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": DEFAULT_RENDER_FPS}
     valve_type = "orv"
 
-    def __init__(
-        self,
-        *,
-        version: str = LATEST_VERSION,
-        units: int = 2,
-        preset_name: str | None = None,
-        overrides: dict[str, Any] | None = None,
-        control_dt: float = 1.0e-3,
-        agent_dt: float | None = None,
-        dtheta_deg: float | Sequence[float] = (min(PAPER_RISES_DEG), max(PAPER_RISES_DEG)),
-        mass_kg: float | Sequence[float] | None = None,
-        period_s: float | Sequence[float] = 0.5,
-        hold_s: float = 0.0,
-        rise_placement: str | None = None,
-        kth: float = 1.0,
-        controller: str = "corrected",
-        action_mode: str = "direct",
-        residual_scale_v: float = 2.0,
-        reward_tracking: float = RewardWeights.tracking_per_rad_s,
-        reward_energy: float = RewardWeights.energy_per_j,
-        reward_failure: float = RewardWeights.failure,
-        obs_noise: dict[str, float] | None = None,
-        randomize: dict[str, Sequence[float]] | None = None,
-        preview_s: Sequence[float] = DEFAULT_PREVIEW_S,
-        faults: dict[str, Any] | str | None = None,
-        solver_substeps: int | None = None,
-        solver_tolerance: float = SolverParams.tolerance,
-        solver_method: str | None = None,
-        render_mode: str | None = None,
-        render_fps: float = DEFAULT_RENDER_FPS,
-    ) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__()
-        if version not in VERSIONS:
-            raise ValueError(f"version must be one of {sorted(VERSIONS)}, got {version!r}")
-        self.version = VERSIONS[version]
-        preset_name = self.version.preset_name if preset_name is None else preset_name
-        solver_method = self.version.solver_method if solver_method is None else solver_method
-        solver_substeps = self.version.solver_substeps if solver_substeps is None else solver_substeps
-        rise_placement = self.version.rise_placement if rise_placement is None else rise_placement
-        if rise_placement not in RISE_PLACEMENTS:
-            raise ValueError(f"rise_placement must be one of {sorted(RISE_PLACEMENTS)}, got {rise_placement!r}")
-        self.rise_placement = rise_placement
-        if solver_method in METHODS:
-            from .._compile_note import note_if_cold
+        self.config = config = EnvConfig.from_kwargs(self.valve_type, type(self).__name__, **kwargs)
+        note_if_cold(method=METHODS.index(config.solver.method))
 
-            note_if_cold(method=METHODS.index(solver_method))
-        if action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if preset_name not in PRESETS or preset_name == "bench":
-            raise ValueError(
-                f"preset_name must be one of {sorted(k for k in PRESETS if k != 'bench')}, got {preset_name!r}"
-            )
-        self.action_mode = action_mode
-        self.render_mode = render_mode
-        self._mode = {"direct": K.MODE_DIRECT, "residual": K.MODE_RESIDUAL, "threshold": K.MODE_THRESHOLD}[action_mode]
-
-        # --- parameters --------------------------------------------------------
-        try:
-            self.nominal: SystemParams = preset(
-                preset_name, valve_type=self.valve_type, n_units=units, **dict(overrides or {})
-            )
-        except ParameterError as exc:
-            raise ValueError(str(exc)) from None
-        self.n_units = self.nominal.n_units
-        self.n_spools = self.nominal.n_spools
-        self.solver = SolverParams(control_dt_s=float(control_dt), substeps=solver_substeps, tolerance=solver_tolerance,
-                                   method=solver_method)
-        try:
-            self.solver.validate()
-        except ParameterError as exc:
-            raise ValueError(str(exc)) from None
-        self.control_dt = float(control_dt)
-        agent_dt = self.control_dt if agent_dt is None else float(agent_dt)
-        ratio = agent_dt / self.control_dt
-        if not (math.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
-            raise ValueError(
-                f"agent_dt must be a positive multiple of control_dt={self.control_dt!r}, got {agent_dt!r}"
-            )
-        self.control_steps_per_action = int(round(ratio))
-        self.agent_dt = self.control_steps_per_action * self.control_dt
-        if not (isinstance(render_fps, (int, float)) and not isinstance(render_fps, bool)
-                and math.isfinite(render_fps) and render_fps > 0):
-            raise ValueError(f"render_fps must be a finite number > 0 (frames per second of video), got {render_fps!r}")
+        # --- the settings, as attributes (the config's resolved values) ---------------
+        self.version = VERSIONS[config.version]
+        self.rise_placement = config.rise_placement
+        self.action_mode, self.render_mode = config.action_mode, config.render_mode
+        self._mode = _ACTION_MODE_CODES[config.action_mode]
+        self.nominal: SystemParams = config.nominal
+        self.n_units, self.n_spools = self.nominal.n_units, self.nominal.n_spools
+        self.solver = config.solver
+        self.control_dt, self.agent_dt = config.control_dt, config.agent_dt
+        self.control_steps_per_action = config.control_steps_per_action
         # one frame per agent step, played at render_fps: the video runs render_fps * agent_dt x real time
-        self.metadata = {**self.metadata, "render_fps": render_fps}
-
-        # --- task ranges ---------------------------------------------------------
-        self.dtheta_range = positive_range("dtheta_deg", dtheta_deg)
-        self.mass_range = positive_range("mass_kg", self.version.mass_range_kg if mass_kg is None else mass_kg)
-        self.period_range = positive_range("period_s", period_s)
-        if not (isinstance(hold_s, (int, float)) and math.isfinite(hold_s) and hold_s >= 0):
-            raise ValueError(f"hold_s must be a finite number >= 0, got {hold_s!r}")
-        self.hold_s = float(hold_s)
-        if self.period_range[0] < 10 * self.control_dt:
-            raise ValueError(f"period_s must be at least 10 control periods, got {period_s!r}")
-        if not (isinstance(kth, (int, float)) and math.isfinite(kth) and 0.0 < kth <= 1.0):
-            raise ValueError(f"kth must be in (0, 1], got {kth!r}")
-        self.kth = float(kth)
-        if controller not in CONTROLLER_LAWS:
-            raise ValueError(f"controller must be one of {CONTROLLER_LAWS}, got {controller!r}")
-        self.controller = controller
-        if not (isinstance(residual_scale_v, (int, float)) and not isinstance(residual_scale_v, bool)
-                and math.isfinite(residual_scale_v) and residual_scale_v > 0):
-            raise ValueError(f"residual_scale_v must be > 0, got {residual_scale_v!r}")
-        self.residual_scale_v = float(residual_scale_v)
-        for name, value in (("reward_tracking", reward_tracking), ("reward_energy", reward_energy),
-                            ("reward_failure", reward_failure)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        self.reward_weights = RewardWeights(float(reward_tracking), float(reward_energy), float(reward_failure))
-        self.obs_noise = {k: 0.0 for k in NOISE_KEYS}
-        if obs_noise is not None and not isinstance(obs_noise, dict):
-            raise ValueError(f"obs_noise must be a dict like {{'angle_rad': std}}, got {obs_noise!r}")
-        if randomize is not None and not isinstance(randomize, dict):
-            raise ValueError(f"randomize must be a dict like {{'tip_mass': (0.9, 1.1)}}, got {randomize!r}")
-        for key, value in (obs_noise or {}).items():
-            if key not in NOISE_KEYS:
-                raise ValueError(f"unknown obs_noise key {key!r}; known: {list(NOISE_KEYS)}")
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"obs_noise[{key!r}] must be a standard deviation >= 0, got {value!r}")
-            self.obs_noise[key] = float(value)
-        self._noise_on = any(v > 0 for v in self.obs_noise.values())
-        self._bias = None
-        self.randomize: dict[str, tuple[float, float]] = {}
-        for key, value in (randomize or {}).items():
-            if key not in RANDOMIZABLE:
-                raise ValueError(f"unknown randomize key {key!r}; known: {sorted(RANDOMIZABLE)}")
-            self.randomize[key] = positive_range(f"randomize[{key!r}]", value)
-        self.faults = parse_faults(faults, self.n_units)
+        self.metadata = {**self.metadata, "render_fps": config.render_fps}
+        self.dtheta_range, self.mass_range = config.dtheta_range, config.mass_range
+        self.period_range, self.hold_s = config.period_range, config.hold_s
+        self.kth, self.controller, self.residual_scale_v = config.kth, config.controller, config.residual_scale_v
+        self.reward_weights = config.reward_weights
+        self.obs_noise = dict(config.obs_noise or {})
+        self.randomize: dict[str, tuple[float, float]] = dict(config.randomize or {})
+        self.faults = config.fault_config
+        self.preview_s = np.asarray(config.preview_s, dtype=float)
         self._skip = self.faults.muscle_skip and self.valve_type == "mvs" and self.faults.muscle_unit is not None
-        self._noise_on = self._noise_on or self.faults.any_sensor_bias
-        self.preview_s = np.asarray(preview_s, dtype=float)
-        if self.preview_s.ndim != 1 or not np.all(np.isfinite(self.preview_s)) or np.any(self.preview_s <= 0):
-            raise ValueError(f"preview_s must be a list of positive times, got {preview_s!r}")
-
-        # the hardest corners of the task ranges must be feasible: fail at make time
-        for rise in self.dtheta_range:
-            for mass in self.mass_range:
-                task = placed_task(rise, mass, self.rise_placement, self.period_range[0])
-                try:
-                    initial_state(task.apply(self.nominal), task.initial_angle_rad)
-                except ParameterError as exc:
-                    raise ValueError(f"task range not feasible (dtheta_deg={rise}, mass_kg={mass}): {exc}") from None
+        self._noise_on = any(v > 0 for v in self.obs_noise.values()) or self.faults.any_sensor_bias
+        self._bias = None
 
         # --- spaces ---------------------------------------------------------------
-        lo_v, hi_v = L.input_limits(self.nominal)
-        self._u_lo, self._u_hi = lo_v, hi_v
-        if action_mode == "direct":
-            shape = (self.n_spools,)
-        elif action_mode == "residual":
-            shape = (self.n_spools,)
-        else:
-            shape = (1,)
+        self._u_lo, self._u_hi = L.input_limits(self.nominal)
+        shape = (1,) if self.action_mode == "threshold" else (self.n_spools,)
         # the action space carries the settings a policy is trained for (saved with every SB3 model)
-        self.action_space = ArmActionSpace(-1.0, 1.0, shape=shape, dtype=np.float32,
-                                           env_settings=env_settings(action_mode, self.agent_dt, controller, kth))
+        self.action_space = ArmActionSpace(-1.0, 1.0, shape=shape, dtype=np.float32, env_settings=env_settings(
+            self.action_mode, self.agent_dt, self.controller, self.kth))
         self.obs_layout = ObservationLayout(self.n_units, self.n_spools, len(self.preview_s))
         obs_lo, obs_hi = self._observation_bounds()
         self._obs_lo, self._obs_hi = obs_lo.astype(np.float64), obs_hi.astype(np.float64)
         self.observation_space = spaces.Box(obs_lo, obs_hi, dtype=np.float32)
         self.max_episode_seconds = self.period_range[1] + self.hold_s
         self._max_agent_steps = int(math.ceil(round(self.max_episode_seconds / self.agent_dt, 6)))
+        self._allocate_run_time_state()
 
-        # --- run-time buffers (allocated once, one float64 block; reset fills them) ----
+    def _allocate_run_time_state(self) -> None:
+        """The run-time buffers (allocated once, one float64 block; reset fills them) and the episode's state."""
         self._obs_size = self.observation_space.shape[0]
         self._last_obs = np.zeros(self._obs_size, dtype=np.float32)
         self._supply_scale = self.nominal.power.precharge_pressure_pa

@@ -11,24 +11,18 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
-import numba
-from numba import njit, prange
+from numba import njit
 
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
 from ..integrate.fast import METHODS, advance_method
 from ..model import layout as L
+from ..model.plain import plain
 from ..model.system import muscle_pressures
 from ..reference import half_cosine
-
-# The parallel batched kernel runs on numba's "workqueue" threading layer unless
-# the user chose one (NUMBA_THREADING_LAYER): its idle threads sleep, while the
-# OpenMP layer's spin after every parallel call and, on a busy 2-core machine,
-# take the core the next call needs (measured: the parallel kernel 0.1-0.4x the
-# serial one at N <= 16 with OpenMP's default wait policy, >= 1x with workqueue).
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
 
 MODE_DIRECT = 0
 MODE_RESIDUAL = 1
@@ -156,13 +150,13 @@ def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
     return kth
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # one slice: inlined, not compiled once per field index (a literal)
 def _field(F, C, k):
     """Field k of the per-env block F (1-D view)."""
     return F[int(C[C_FIELDS + k]):int(C[C_FIELDS + k + 1])]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def env_step(F, C, action, obs, m, k0, method):
     """One ``env.step`` on the env's block ``F`` with the shared settings ``C`` (envs/buffers.py).
 
@@ -171,7 +165,8 @@ def env_step(F, C, action, obs, m, k0, method):
     ``fast.METHOD_*`` code) and builds the observation into ``obs`` (float32;
     left untouched when the state is no longer finite). Returns the status.
     Called through :data:`KERNELS`, whose entry points pass ``method`` as a
-    compile-time constant.
+    compile-time constant: one compiled ``env_step`` per loop, shared by the
+    single env's and the batched entry points (not inlined into each).
     """
     y = _field(F, C, F_Y)
     N = y.shape[0]
@@ -223,16 +218,8 @@ def observe(F, C, t, obs):
     )
 
 
-@njit(cache=True)
-def step_batch(active, F, C, actions, obs, m, k0, status, method):
-    """:func:`env_step` for every active sub-env (row i of F, actions, obs, m, k0, status), one after another."""
-    for i in range(F.shape[0]):
-        if active[i]:
-            status[i] = env_step(F[i], C, actions[i], obs[i], m[i], k0[i], method)
-
-
 class StepKernels(NamedTuple):
-    """The compiled entry points of one fast-path loop: one env, a batch in turn, a batch on numba's threads."""
+    """The entry points of one fast-path loop: one env, a batch in turn, a batch split over threads."""
 
     env_step: Any
     step_batch: Any
@@ -246,25 +233,69 @@ def _step_kernels(method: int) -> StepKernels:
     :func:`~orv_gym.integrate.fast.advance_method`'s branches for the other
     loops are pruned before they are compiled (a third of the cold start
     each), and numba's cache keeps each closure apart (its index key hashes
-    the closure's constants).
+    the closure's constants). Both closures call the one compiled
+    :func:`env_step` of the loop. They release the GIL (``nogil``), which is
+    what the threaded batch (:func:`_threaded`) runs on.
     """
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def env_step_for(F, C, action, obs, m, k0):
         return env_step(F, C, action, obs, m, k0, method)
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def step_batch_for(active, F, C, actions, obs, m, k0, status):
-        step_batch(active, F, C, actions, obs, m, k0, status, method)
-
-    @njit(cache=True, parallel=True)
-    def step_batch_parallel_for(active, F, C, actions, obs, m, k0, status):
-        # the same serial env_step per row, rows independent: bit-identical to step_batch
-        for i in prange(F.shape[0]):
+        # env_step for every active sub-env (row i of F, actions, obs, m, k0, status), one after another
+        for i in range(F.shape[0]):
             if active[i]:
                 status[i] = env_step(F[i], C, actions[i], obs[i], m[i], k0[i], method)
 
-    return StepKernels(env_step_for, step_batch_for, step_batch_parallel_for)
+    return StepKernels(env_step_for, step_batch_for, _threaded(step_batch_for))
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+# the batch's threads: one per core this process may use, the calling thread among them
+THREADS = _cores()
+_pool: dict[int, ThreadPoolExecutor] = {}  # by process id: a pool's threads do not survive a fork
+
+
+def _threaded(step_batch_for: Callable[..., None]) -> Callable[..., None]:
+    """The serial batch kernel run on ``THREADS`` contiguous blocks of rows at once (numba releases the GIL).
+
+    Rows are independent and each runs the same compiled env step, so the
+    results equal the serial kernel's bit for bit. Row blocks of the stacked
+    C-contiguous arrays are C-contiguous themselves: the same compiled kernel
+    serves them (a prange kernel would be a second, costly compile: about a
+    fifth of the install's compile step, measured by benchmarks/bench_coldstart.py).
+    """
+
+    def step_batch_threaded(active, F, C, actions, obs, m, k0, status) -> None:
+        rows = F.shape[0]
+        blocks = min(THREADS, rows)
+        if blocks < 2:
+            step_batch_for(active, F, C, actions, obs, m, k0, status)
+            return
+        pool = _pool.get(os.getpid())
+        if pool is None:
+            _pool.clear()
+            pool = _pool[os.getpid()] = ThreadPoolExecutor(max_workers=THREADS - 1, thread_name_prefix="orv_gym_batch")
+        edges = [rows * b // blocks for b in range(blocks + 1)]
+        futures = [
+            pool.submit(step_batch_for, active[lo:hi], F[lo:hi], C, actions[lo:hi], obs[lo:hi], m[lo:hi],
+                            k0[lo:hi], status[lo:hi])
+            for lo, hi in zip(edges[1:-1], edges[2:])
+        ]
+        hi = edges[1]
+        step_batch_for(active[:hi], F[:hi], C, actions[:hi], obs[:hi], m[:hi], k0[:hi], status[:hi])
+        for future in futures:
+            future.result()
+
+    return step_batch_threaded
 
 
 # the entry points by fast.METHOD_* code (compiled on first use, each loop on its own)
@@ -361,7 +392,7 @@ def build_observation(
     """The observation at control time t (see the env docstring for the layout)."""
     n = int(p_plant[L.P_N_UNITS])
     ns = 1 if int(p_plant[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
-    angle, supply = measure(y, p_plant, pressures, noise, 0, noise_on)
+    angle, supply = measure(y, p_plant, pressures, noise, plain(0), noise_on)  # the same measure as the step's
     ref, ref_rate, _ = half_cosine(t, task[T_INITIAL], task[T_RISE], task[T_PERIOD])
     rate = y[1]
     i = 0

@@ -1,6 +1,6 @@
 """Batched environments: N arms stepped in one compiled call.
 
-``gym.make_vec("orv_gym/ORVArm-v0", num_envs=N)`` returns
+``gym.make_vec("orv_gym/ORVArm-v1", num_envs=N)`` (any registered version) returns
 :class:`ORVArmVectorEnv` (``MVSArmVectorEnv`` for the MVS). Each sub-env is
 a full :class:`~orv_gym.envs.base.MuscleArmEnv` (its own task, parameters,
 randomization and ``np_random``), so resets and everything per episode are
@@ -32,8 +32,9 @@ from .orv_arm import ORVArmEnv
 # (K.step_batch); from it on (parallel=None, the default) the env measures:
 # every PROBE_PERIOD steps it times PROBE_CALLS steps with each kernel,
 # alternating, and uses the faster one until the next probe. The parallel
-# kernel (K.step_batch_parallel, numba threads) pays only if the cores are
-# free: on a loaded machine a thread that waits for a core stalls every call.
+# kernel (K.step_batch_parallel: the serial kernel on one block of rows per
+# core, in threads that release the GIL) pays only if the cores are free: on a
+# loaded machine a thread that waits for a core stalls every call.
 # Both give the same results bit for bit, so the choice never changes them.
 # Threshold: where the parallel kernel won at every larger N in
 # benchmarks/bench_vector.py ("threshold" section of bench_vector.json:
@@ -87,7 +88,7 @@ def step_batch(active, F, C, actions, obs, m, k0, status, parallel=False):
 class MuscleArmVectorEnv(VectorEnv):
     """N independent arms, one compiled step call; the single env's kwargs apply to every arm.
 
-    ``parallel``: step the arms on numba's threads (True), one after another
+    ``parallel``: step the arms in threads, a block of rows per core (True), one after another
     (False), or choose (None: serial below ``PARALLEL_MIN_ENVS`` arms, from
     there on whichever kernel measures faster, re-measured every
     ``PROBE_PERIOD`` steps). Either way the results are the same bit for bit;
@@ -313,10 +314,10 @@ class MVSArmVectorEnv(MuscleArmVectorEnv):
 
 
 def make_orv_vector(num_envs: int = 1, **kwargs) -> ORVArmVectorEnv:
-    """``vector_entry_point`` of orv_gym/ORVArm-v0."""
+    """``vector_entry_point`` of every registered version of orv_gym/ORVArm."""
     return ORVArmVectorEnv(num_envs, **kwargs)
 
 
 def make_mvs_vector(num_envs: int = 1, **kwargs) -> MVSArmVectorEnv:
-    """``vector_entry_point`` of orv_gym/MVSArm-v0."""
+    """``vector_entry_point`` of every registered version of orv_gym/MVSArm."""
     return MVSArmVectorEnv(num_envs, **kwargs)

@@ -6,7 +6,11 @@ code; ``evaluate.py`` / ``orv-evaluate`` (:mod:`orv_gym.cli.evaluate`) is the
 command line on top. Modules, lowest first:
 
 * :mod:`.conditions` - the task conditions and named grids, :class:`EvaluationError`
-* :mod:`.policies` - policy specs, loading trained models, actors (obs -> action)
+* :mod:`.formatting`, :mod:`.row_values` - Markdown tables and ``IQM [CI]`` cells; the condition key of a row
+* :mod:`.policy_spec` - :class:`PolicySpec`, the baseline's spec
+* :mod:`.model_loading` - run folders (ours, the RL Zoo's) read into specs, the models loaded
+* :mod:`.spec_parsing` - the command line's policy specs (:mod:`.policies` re-exports the four)
+* :mod:`.actors` - the envs and actors (obs -> action)
 * :mod:`.rollout` - one episode and its metrics
 * :mod:`.jobs` - (policy, valve, conditions) jobs on a process pool
 * :mod:`.frontier` - the baseline's ``k_th`` frontier, matched-efficiency ratios, dominance
@@ -26,7 +30,7 @@ from .conditions import Condition, EvaluationError, make_grid, trajectory_condit
 from .frontier import Frontier, FrontierError, FrontierPoint, frontier_rows, valve_frontiers
 from .jobs import Job, JobResult, make_jobs, run_job, run_jobs
 from .over_seeds import frontier_seed_table, group_of, seed_groups, seed_table
-from .policies import (
+from .policies import (  # the re-exporting module: orv_gym.evaluation.policies.* is used as such (sweeps)
     MAX_UNITS,
     PolicySpec,
     baseline_spec,
@@ -42,6 +46,7 @@ from .policies import (
     units_of,
 )
 from .rollout import Episode, average_metrics, episode_metrics, rollout
+from .row_values import row_conditions_float
 from .study import run_bench, study_report, write_study
 from .tables import (
     averaged,
@@ -52,7 +57,6 @@ from .tables import (
     kth_table,
     per_condition_table,
     reference_of,
-    row_conditions_float,
     summary_markdown,
 )
 

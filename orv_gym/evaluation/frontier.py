@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from ..result_rows import is_default_baseline, mean_of
+from .row_values import condition_key, number
 
 FRONTIER_EXPERIMENT = "frontier"  # the experiment name of the sweep's rows in results.csv
 # The default sweep of `evaluate.py --frontier`: 0.4..1 in steps of 0.01 (the study's range and the threshold
@@ -171,17 +172,6 @@ class Frontier:
         }
 
 
-def _key(r: dict) -> tuple[float, float]:
-    return float(r["dtheta_deg"]), float(r["mass_kg"])
-
-
-def _number(v: Any) -> float:
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return math.nan
-
-
 def baseline_points(rows: Sequence[dict], valve: str,
                     conditions: Iterable[tuple[float, float]]) -> list[FrontierPoint]:
     """One point per corrected-law baseline ``k_th`` of ``valve`` that covers every one of ``conditions``.
@@ -192,15 +182,15 @@ def baseline_points(rows: Sequence[dict], valve: str,
     want = set(conditions)
     by_kth: dict[float, dict[tuple[float, float], dict]] = {}
     for r in rows:
-        if r["valve"] == valve and is_default_baseline(r) and _key(r) in want:
-            by_kth.setdefault(float(r["kth"]), {}).setdefault(_key(r), r)
+        if r["valve"] == valve and is_default_baseline(r) and condition_key(r) in want:
+            by_kth.setdefault(float(r["kth"]), {}).setdefault(condition_key(r), r)
     out = []
     for kth, sel in by_kth.items():
         if len(sel) != len(want):
             continue
-        eff = mean_of(_number(r["efficiency"]) for r in sel.values())
-        out.append(FrontierPoint(kth, float(np.mean([_number(r["iae"]) for r in sel.values()])),
-                                 math.nan if eff is None else eff, {c: _number(r["iae"]) for c, r in sel.items()}))
+        eff = mean_of(number(r["efficiency"]) for r in sel.values())
+        out.append(FrontierPoint(kth, float(np.mean([number(r["iae"]) for r in sel.values()])),
+                                 math.nan if eff is None else eff, {c: number(r["iae"]) for c, r in sel.items()}))
     return out
 
 

@@ -1,4 +1,4 @@
-"""The README's headline: its figures and its results table, made from the result files and the shipped models.
+"""The README's headline: its figures, results table and prose, made from the result files and the shipped models.
 
 ``python -m orv_gym.evaluation.headline`` (from a checkout) reads the
 learned-control evaluation (``docs/results/learned``: ``over_seeds.json``,
@@ -13,12 +13,16 @@ learned-control evaluation (``docs/results/learned``: ``over_seeds.json``,
   evaluation holds and for every seed of every learned group;
 * the README's results table (between its ``headline-results`` markers), the
   table :func:`results_table` makes from ``over_seeds.json``, which the
-  documentation's learned-control page shows too.
+  documentation's learned-control page shows too;
+* the README's prose under it (between its ``headline-prose`` markers), its
+  figures read from ``over_seeds.json`` and ``frontier.json`` of the
+  evaluation and of its bundles of three (``units3/``), its claims checked
+  against them (:mod:`.headline_prose`).
 
-``--table-only`` rewrites the README's table and leaves the figures (no
-roll-outs); ``--check`` writes nothing and exits 1 if the README's table is
-not the one the result files give (the tests check the same). Rerun this after
-``agents/evaluate_learned.sh`` has rewritten the results.
+``--table-only`` rewrites the README's table and prose and leaves the figures
+(no roll-outs); ``--check`` writes nothing and exits 1 if the README's table
+or prose is not the one the result files give (the tests check the same).
+Rerun this after ``agents/evaluate_learned.sh`` has rewritten the results.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ from typing import Any
 from ..atomic_files import atomic_write_text
 from ..text import fmt
 from .conditions import Condition, EvaluationError, make_grid
+from .formatting import iqm_ci_text, markdown_table
+from .headline_prose import PROSE_END, PROSE_START, ProseSources, readme_prose
 
 README_START = "<!-- headline-results:start (python -m orv_gym.evaluation.headline) -->"
 README_END = "<!-- headline-results:end -->"
@@ -58,12 +64,6 @@ def policy_name(group: str) -> str:
     name = next((words for key, words in _KINDS if f"_{key}" in group), group)
     extras = [words for key, words in _VARIANTS if group.endswith(key) or f"{key}_" in group]
     return ", ".join([name, *extras])
-
-
-def _iqm_ci(stats: Mapping[str, Any], name: str, spec: str) -> str:
-    """``IQM [low, high]`` of ``stats[name + "_iqm"]`` and ``stats[name + "_ci95"]``."""
-    low, high = stats[f"{name}_ci95"]
-    return f"{fmt(stats[f'{name}_iqm'], spec)} [{fmt(low, spec)}, {fmt(high, spec)}]"
 
 
 def trained_env_ids(over_seeds: Mapping[str, Any], models: Path) -> dict[str, str]:
@@ -104,7 +104,7 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
                "failures"]
     if frontier:
         header.append("worst condition of each seed (seed: ratio)")
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    body = []
     for g in over_seeds["groups"]:
         if any(part in g["group"] for part in exclude) or (include is not None and g["group"] not in include):
             continue
@@ -114,14 +114,15 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
         f = g.get("frontier")
         if frontier:
             cells += ["n/a", "n/a", "n/a"] if f is None else [
-                _iqm_ci(f, "iae_ratio_matched_efficiency", ".3f"), _iqm_ci(f, "efficiency_gain_matched_iae", "+.4f"),
+                iqm_ci_text(f, "iae_ratio_matched_efficiency", ".3f"),
+                iqm_ci_text(f, "efficiency_gain_matched_iae", "+.4f"),
                 f"{len(f['dominated_seeds'])} / {len(g['seeds'])}",
             ]
         worst = (g["worst_condition_ratio"], g["worst_seed_condition_ratio"]) if not (frontier and f) else (
             f["worst_matched_condition_ratio"], f["worst_seed_matched_condition_ratio"])
         cells += [
             reference,
-            _iqm_ci(g, "iae_ratio", ".3f"), _iqm_ci(g, "efficiency_diff", "+.4f"),
+            iqm_ci_text(g, "iae_ratio", ".3f"), iqm_ci_text(g, "efficiency_diff", "+.4f"),
             f"{fmt(worst[0], '.2f')} x / {fmt(worst[1], '.2f')} x",
             str(g["failures"]),
         ]
@@ -129,8 +130,8 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
             per_seed = (f or {}).get("worst_matched_condition_ratio_per_seed") or {}
             cells.append(", ".join(f"{seed}: {fmt(ratio, '.2f')}" for seed, ratio in
                                    sorted(per_seed.items(), key=lambda item: int(item[0]))) or "n/a")
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        body.append(cells)
+    return markdown_table(header, body)
 
 
 def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:
@@ -140,12 +141,26 @@ def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:
     return "\n".join([README_START, table, README_END])
 
 
+def _replace_block(text: str, first: str, last: str, block: str, what: str) -> str:
+    start, end = text.find(first), text.find(last)
+    if start < 0 or end < start:
+        raise EvaluationError(f"the README has no {what} ({first} ... {last})")
+    return text[:start] + block + text[end + len(last):]
+
+
 def replace_readme_block(readme: str, block: str) -> str:
     """``readme`` with its headline-results block replaced by ``block``; EvaluationError if it has none."""
-    start, end = readme.find(README_START), readme.find(README_END)
-    if start < 0 or end < start:
-        raise EvaluationError(f"the README has no results block ({README_START} ... {README_END})")
-    return readme[:start] + block + readme[end + len(README_END):]
+    return _replace_block(readme, README_START, README_END, block, "results block")
+
+
+def generated_readme(readme: str, results: Path, models: Path, units3: Path) -> str:
+    """``readme`` with its results table and, if it has the ``headline-prose`` markers, its prose regenerated
+    from the evaluation folders ``results`` (two muscles) and ``units3`` (three)."""
+    text = replace_readme_block(readme, readme_block(read_over_seeds(results / "over_seeds.json"), models))
+    if PROSE_START in text:
+        prose = readme_prose(ProseSources.read(results, units3))
+        text = _replace_block(text, PROSE_START, PROSE_END, prose, "prose block")
+    return text
 
 
 def read_result_rows(path: Path) -> list[dict[str, Any]]:
@@ -177,7 +192,7 @@ def reference_trajectories(over_seeds: Mapping[str, Any], models: Path,
     from dataclasses import replace
 
     from .jobs import Job, run_job
-    from .policies import parse_policy
+    from .spec_parsing import parse_policy
 
     condition: Condition = make_grid("reference")[0]
     by_name = {g["group"]: g for g in over_seeds["groups"]}
@@ -196,8 +211,10 @@ def reference_trajectories(over_seeds: Mapping[str, Any], models: Path,
     return trajectories
 
 
-def write_headline(results: Path, models: Path, figures: Path | None, readme: Path | None) -> list[Path]:
-    """Both figures (unless ``figures`` is None) and the README's table (atomic writes); returns the paths written."""
+def write_headline(results: Path, models: Path, figures: Path | None, readme: Path | None,
+                   units3: Path | None = None) -> list[Path]:
+    """Both figures (unless ``figures`` is None) and the README's table and prose (atomic writes; ``units3``: the
+    bundles of three's evaluation, default ``results/units3``); returns the paths written."""
     from ..plotting import plot_headline_reference, plot_tradeoff
 
     over_seeds = read_over_seeds(results / "over_seeds.json")
@@ -208,42 +225,56 @@ def write_headline(results: Path, models: Path, figures: Path | None, readme: Pa
         plot_headline_reference(reference_trajectories(over_seeds, models), written[0])
         plot_tradeoff(rows, over_seeds, written[1])
     if readme is not None:
-        atomic_write_text(readme, replace_readme_block(readme.read_text(), readme_block(over_seeds, models)))
+        atomic_write_text(readme, generated_readme(readme.read_text(), results, models, units3 or results / "units3"))
         written.append(readme)
     return written
+
+
+def check_readme(readme: Path, results: Path, models: Path, units3: Path) -> int:
+    """``--check``: 0 if the README's table and prose are the ones the result files give, else 1 (and why)."""
+    text = readme.read_text()
+    if readme_block(read_over_seeds(results / "over_seeds.json"), models) not in text:
+        print(f"{readme}: the results table is not the one {results / 'over_seeds.json'} gives; "
+              "rerun python -m orv_gym.evaluation.headline", file=sys.stderr)
+        return 1
+    if PROSE_START in text and readme_prose(ProseSources.read(results, units3)) not in text:
+        print(f"{readme}: the prose under the results table is not the one {results} and {units3} give; "
+              "rerun python -m orv_gym.evaluation.headline --table-only", file=sys.stderr)
+        return 1
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m orv_gym.evaluation.headline",
-        description="The README's headline figures and results table, from the learned-control results and the "
-                    "shipped models.",
+        description="The README's headline figures, results table and the prose under it, from the "
+                    "learned-control results and the shipped models.",
     )
     parser.add_argument("--results", type=Path, default=Path("docs/results/learned"),
                         help="the learned-control evaluation's folder (over_seeds.json, results.csv)")
     parser.add_argument("--models", type=Path, default=Path("agents/models"),
                         help="the folder the seeds roots of over_seeds.json are in")
     parser.add_argument("--figures", type=Path, default=Path("docs/figures"), help="where the figures go")
-    parser.add_argument("--readme", type=Path, default=Path("README.md"), help="the README whose table is replaced")
+    parser.add_argument("--units3", type=Path, default=None,
+                        help="the bundles of three's evaluation folder (over_seeds.json, frontier.json) the README's "
+                             "prose reads (default: RESULTS/units3)")
+    parser.add_argument("--readme", type=Path, default=Path("README.md"),
+                        help="the README whose table and prose are replaced")
     parser.add_argument("--table-only", action="store_true",
-                        help="rewrite the README's table only (no roll-outs, the figures stay as they are)")
+                        help="rewrite the README's table and prose only (no roll-outs, the figures stay as they are)")
     parser.add_argument("--check", action="store_true",
-                        help="write nothing; exit 1 if the README's table differs from the result files'")
+                        help="write nothing; exit 1 if the README's table or prose differs from the result files'")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        units3 = args.units3 or args.results / "units3"
         if args.check:
-            block = readme_block(read_over_seeds(args.results / "over_seeds.json"), args.models)
-            if block not in args.readme.read_text():
-                print(f"{args.readme}: the results table is not the one {args.results / 'over_seeds.json'} gives; "
-                      "rerun python -m orv_gym.evaluation.headline", file=sys.stderr)
-                return 1
-            return 0
+            return check_readme(args.readme, args.results, args.models, units3)
         figures = None if args.table_only else args.figures
-        for path in write_headline(args.results, args.models, figures, args.readme):
+        for path in write_headline(args.results, args.models, figures, args.readme, units3):
             print(f"wrote {path}")
     except (EvaluationError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -18,8 +18,10 @@ from typing import Any
 from tqdm import tqdm
 
 from ..params import LPM
+from .actors import TableActor, make_actor, make_env
 from .conditions import Condition
-from .policies import MODEL_CACHE, PolicySpec, evaluation_env_kwargs, make_actor, make_env
+from .model_loading import MODEL_CACHE
+from .policy_spec import PolicySpec, evaluation_env_kwargs
 from .rollout import average_metrics, episode_metrics, rollout
 
 
@@ -57,7 +59,7 @@ def run_job(job: Job) -> JobResult:
         metrics = average_metrics([episode_metrics(ep) for ep in episodes])
         rows.append({
             "policy": job.spec.label, "kind": job.spec.kind, "valve": job.valve, "units": base.n_units,
-            "kth": job.spec.row_kth,
+            "kth": act.kth_for(c) if isinstance(act, TableActor) else job.spec.row_kth,
             "controller": job.spec.row_controller, "action_mode": job.spec.action_mode,
             "experiment": job.experiment, "qn_lpm": round(qn, 9),
             "dtheta_deg": c.dtheta_deg, "mass_kg": c.mass_kg, "period_s": c.period_s,

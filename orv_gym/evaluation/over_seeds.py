@@ -44,7 +44,9 @@ import numpy as np
 from ..result_rows import policy_valve_pairs
 from ..sweeps.stats import iqm, stratified_bootstrap_ci
 from ..text import fmt
+from .formatting import iqm_ci_text, markdown_table
 from .frontier import Frontier, FrontierError, baseline_points
+from .row_values import condition_key, number
 
 SEED_PREFIX = "/seed_"
 BOOTSTRAP_REPS = 2000
@@ -57,18 +59,6 @@ def group_of(label: str) -> tuple[str, int] | None:
         return None
     digits = tail.split("/", 1)[0].split("#", 1)[0]
     return (head, int(digits)) if digits.isdigit() else None
-
-
-def _condition(r: Mapping[str, Any]) -> tuple[float, float]:
-    return float(r["dtheta_deg"]), float(r["mass_kg"])
-
-
-def _number(v: Any) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return math.nan
-    return x
 
 
 def _ci(values: Sequence[float]) -> tuple[float, list[float]]:
@@ -149,20 +139,20 @@ def seed_groups(rows: Sequence[dict], references: Mapping[str, str],
     out = []
     for (group, valve), seeds in groups.items():
         ref_label = references.get(valve)
-        ref = {_condition(r): r for r in rows if r["policy"] == ref_label and r["valve"] == valve}
+        ref = {condition_key(r): r for r in rows if r["policy"] == ref_label and r["valve"] == valve}
         if not ref:
             continue
-        per_seed = []
+        per_seed: list[dict[str, Any]] = []
         for seed, policy in sorted(seeds):
-            sel = [r for r in rows if r["policy"] == policy and r["valve"] == valve and _condition(r) in ref]
+            sel = [r for r in rows if r["policy"] == policy and r["valve"] == valve and condition_key(r) in ref]
             if not sel:
                 continue
-            iae = np.array([_number(r["iae"]) for r in sel])
-            ref_iae = np.array([_number(ref[_condition(r)]["iae"]) for r in sel])
-            eff = np.array([_number(r["efficiency"]) for r in sel])
-            ref_eff = np.array([_number(ref[_condition(r)]["efficiency"]) for r in sel])
+            iae = np.array([number(r["iae"]) for r in sel])
+            ref_iae = np.array([number(ref[condition_key(r)]["iae"]) for r in sel])
+            eff = np.array([number(r["efficiency"]) for r in sel])
+            ref_eff = np.array([number(ref[condition_key(r)]["efficiency"]) for r in sel])
             both = np.isfinite(eff) & np.isfinite(ref_eff)
-            keys = [_condition(r) for r in sel]
+            keys = [condition_key(r) for r in sel]
             mean_eff = float(eff[np.isfinite(eff)].mean()) if np.isfinite(eff).any() else math.nan
             frontier = frontiers.get(valve, keys)
             per_seed.append({
@@ -181,15 +171,15 @@ def seed_groups(rows: Sequence[dict], references: Mapping[str, str],
         ratios = [s["iae_ratio"] for s in per_seed]
         order = np.argsort(ratios, kind="stable")
         median_seed = per_seed[int(order[(len(order) - 1) // 2])]
-        keys = sorted(set.intersection(*(set(s["condition_ratios"]) for s in per_seed)))
-        by_condition = {k: float(np.median([s["condition_ratios"][k] for s in per_seed])) for k in keys}
+        shared = sorted(set.intersection(*(set(s["condition_ratios"]) for s in per_seed)))
+        by_condition = {k: float(np.median([s["condition_ratios"][k] for s in per_seed])) for k in shared}
         worst_key = max(by_condition, key=lambda k: by_condition[k]) if by_condition else None
         ratio_iqm, ratio_ci = _ci(ratios)
         eff_iqm, eff_ci = _ci([s["efficiency_diff"] for s in per_seed])
         ref_rows = list(ref.values())
         out.append({
             "group": group, "valve": valve, "reference": ref_label, "seeds": [s["seed"] for s in per_seed],
-            "reference_mean_iae": float(np.mean([_number(r["iae"]) for r in ref_rows])),
+            "reference_mean_iae": float(np.mean([number(r["iae"]) for r in ref_rows])),
             "iae_ratio_iqm": ratio_iqm, "iae_ratio_ci95": ratio_ci,
             "efficiency_diff_iqm": eff_iqm, "efficiency_diff_ci95": eff_ci,
             "worst_condition": worst_key, "worst_condition_ratio": by_condition.get(worst_key, math.nan)
@@ -205,14 +195,9 @@ def seed_groups(rows: Sequence[dict], references: Mapping[str, str],
 
 
 def seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
-    from .tables import markdown_table
-
     body = [
         (g["group"], g["valve"].upper(), len(g["seeds"]), g["reference"], fmt(g["reference_mean_iae"]),
-         f"{fmt(g['iae_ratio_iqm'], '.3f')} [{fmt(g['iae_ratio_ci95'][0], '.3f')}, "
-         f"{fmt(g['iae_ratio_ci95'][1], '.3f')}]",
-         f"{fmt(g['efficiency_diff_iqm'], '+.4f')} [{fmt(g['efficiency_diff_ci95'][0], '+.4f')}, "
-         f"{fmt(g['efficiency_diff_ci95'][1], '+.4f')}]",
+         iqm_ci_text(g, "iae_ratio", ".3f"), iqm_ci_text(g, "efficiency_diff", "+.4f"),
          f"{fmt(g['worst_condition_ratio'], '.2f')} ({g['worst_condition']})",
          fmt(g["worst_seed_condition_ratio"], ".2f"), g["failures"], g["median_seed"])
         for g in groups
@@ -225,8 +210,6 @@ def seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
 
 
 def per_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
-    from .tables import markdown_table
-
     body = []
     for g in groups:
         for s in g["per_seed"]:
@@ -251,14 +234,8 @@ def seed_section(groups: Sequence[Mapping[str, Any]]) -> str:
     ])
 
 
-def _iqm_ci(value: float, ci: Sequence[float], spec: str) -> str:
-    return f"{fmt(value, spec)} [{fmt(ci[0], spec)}, {fmt(ci[1], spec)}]"
-
-
 def frontier_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
     """Per (group, valve) with frontier metrics: IQM [CI] of the matched ratios, dominated seeds, worst conditions."""
-    from .tables import markdown_table
-
     body = []
     for g in groups:
         f = g.get("frontier")
@@ -267,13 +244,13 @@ def frontier_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
         n = len(g["seeds"])
         body.append((
             g["group"], g["valve"].upper(), n,
-            _iqm_ci(f["iae_ratio_matched_efficiency_iqm"], f["iae_ratio_matched_efficiency_ci95"], ".3f"),
-            _iqm_ci(f["efficiency_gain_matched_iae_iqm"], f["efficiency_gain_matched_iae_ci95"], "+.4f"),
+            iqm_ci_text(f, "iae_ratio_matched_efficiency", ".3f"),
+            iqm_ci_text(f, "efficiency_gain_matched_iae", "+.4f"),
             f"{len(f['dominated_seeds'])} / {n}",
             f"{len(f['efficiency_outside_seeds'])} / {len(f['iae_outside_seeds'])}",
             f"{fmt(f['worst_matched_condition_ratio'], '.2f')} ({f['worst_matched_condition']})",
             fmt(f["worst_seed_matched_condition_ratio"], ".2f"),
-            _iqm_ci(g["iae_ratio_iqm"], g["iae_ratio_ci95"], ".3f"),
+            iqm_ci_text(g, "iae_ratio", ".3f"),
         ))
     return markdown_table(
         ("policy (seeds root)", "valve", "seeds", "IAE / frontier at matched efficiency: IQM [95 % CI]",
@@ -283,8 +260,6 @@ def frontier_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
 
 
 def frontier_per_seed_table(groups: Sequence[Mapping[str, Any]]) -> str:
-    from .tables import markdown_table
-
     body = []
     for g in groups:
         for s in g["per_seed"]:

@@ -15,8 +15,8 @@ import numpy as np
 from .. import metrics
 from ..envs.info import status_name
 from ..result_rows import mean_of
+from .actors import Actor
 from .conditions import Condition
-from .policies import Actor
 
 
 @dataclass
@@ -32,6 +32,8 @@ class Episode:
     iae: float  # sum of the env's per-step trapezoids: exact on the control grid
     work_j: float
     energy_in_j: float
+    energy_supply_j: float  # the reward's energy term's energy over [0, T]
+    episode_return: float  # the env's own return: the sum of its rewards over the episode
     status: str
     period_s: float
 
@@ -66,18 +68,20 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
     rec = [recruitment_from(obs)]
     pres = [np.asarray(info["muscle_pressures_pa"], dtype=float)]
     command = [np.asarray(info["valve_command_v"], dtype=float)]
-    iae = work = e_in = 0.0
+    iae = work = e_in = e_supply = episode_return = 0.0
     status = "ok"
     first = True
     while True:
         action = act(obs, first)
         first = False
         t_start = t[-1]
-        obs, _reward, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
+        episode_return += float(reward)
         if t_start < period - 1e-9:  # the study's window [0, T]
             iae += info["step_iae_rad_s"]
             work += info["work_j"]
             e_in += info["energy_in_j"]
+            e_supply += info["energy_supply_j"]
         t.append(info["time_s"])
         ref.append(info["reference_rad"])
         ang.append(info["angle_rad"])
@@ -94,7 +98,8 @@ def rollout(env, act: Actor, condition: Condition, seed: int) -> Episode:
         time=np.asarray(t, dtype=float), reference=np.asarray(ref, dtype=float), angle=np.asarray(ang, dtype=float),
         recruitment=recruitment, muscle_pressures=np.vstack(pres), valve_command=np.vstack(command),
         iae=float(iae), work_j=float(work),
-        energy_in_j=float(e_in), status=status, period_s=period,
+        energy_in_j=float(e_in), energy_supply_j=float(e_supply), episode_return=float(episode_return),
+        status=status, period_s=period,
     )
 
 
@@ -103,6 +108,8 @@ def episode_metrics(ep: Episode) -> dict[str, Any]:
     t_end = min(ep.period_s, float(ep.time[-1]))
     m = metrics.tracking_metrics(ep.time, ep.reference, ep.angle, ep.recruitment, ep.work_j, ep.energy_in_j, t_end)
     m["iae"] = ep.iae
+    m["episode_return"] = ep.episode_return
+    m["energy_supply_j"] = ep.energy_supply_j
     m.update(metrics.recruitment_metrics(ep.time, ep.reference, ep.angle, ep.recruitment, ep.muscle_pressures, t_end))
     m["status"] = ep.status
     return m
@@ -131,5 +138,7 @@ def average_metrics(per_episode: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "late_error_deg": mean_of(m["late_error_deg"] for m in per_episode),
         "work_j": mean_of(m["work_j"] for m in per_episode),
         "energy_in_j": mean_of(m["energy_in_j"] for m in per_episode),
+        "energy_supply_j": mean_of(m["energy_supply_j"] for m in per_episode),
+        "episode_return": float(np.mean([m["episode_return"] for m in per_episode])),
         "status": "ok" if statuses == ["ok"] else ";".join(s for s in statuses if s != "ok"),
     }

@@ -35,7 +35,8 @@ from ..versions import LATEST_VERSION, VERSIONS
 from .conditions import Condition
 from .discussion import discussion
 from .findings import study_findings
-from .tables import kth_table, markdown_table
+from .formatting import markdown_table
+from .tables import kth_table
 
 
 def run_bench() -> dict[str, Any]:

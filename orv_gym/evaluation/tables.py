@@ -24,19 +24,10 @@ from ..result_rows import (
     row_conditions,
 )
 from ..text import fmt
+from .formatting import markdown_table
 from .frontier import Frontier, FrontierError, valve_frontiers
 from .over_seeds import against_frontier, frontier_seed_section, seed_groups, seed_section
-
-
-def row_conditions_float(rows: Sequence[dict]) -> list[tuple[float, float]]:
-    """The (rise, mass) pairs of the rows as floats (rows read back from results.csv hold strings)."""
-    return sorted({(float(r["dtheta_deg"]), float(r["mass_kg"])) for r in rows})
-
-
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
+from .row_values import condition_key, row_conditions_float
 
 
 def _numbers(values) -> list[float]:
@@ -58,12 +49,11 @@ def averaged(rows: Sequence[dict], references: References | None = None) -> list
     for policy, valve in policy_valve_pairs(rows):
         sel = [r for r in rows if r["policy"] == policy and r["valve"] == valve]
         ref = reference_of(references, valve)
-        base = {(r["dtheta_deg"], r["mass_kg"]): r for r in rows
-                if r["policy"] == ref and r["valve"] == valve}
+        base = {condition_key(r): r for r in rows if r["policy"] == ref and r["valve"] == valve}
         mean_iae = float(np.mean([r["iae"] for r in sel]))
         mean_eff = mean_of(r["efficiency"] for r in sel)
         ratio = eff_diff = None
-        matched = [(r, base[(r["dtheta_deg"], r["mass_kg"])]) for r in sel if (r["dtheta_deg"], r["mass_kg"]) in base]
+        matched = [(r, base[condition_key(r)]) for r in sel if condition_key(r) in base]
         if len(matched) == len(sel) and sel:
             b_iae = float(np.mean([b["iae"] for _, b in matched]))
             b_eff = mean_of(b["efficiency"] for _, b in matched)
@@ -151,7 +141,7 @@ def frontier_policy_table(rows: Sequence[dict], frontiers: Mapping[str, Frontier
         frontier = frontiers.get(valve)
         if frontier is None or sel[0]["kind"] != "learned":
             continue
-        conditions = {(float(r["dtheta_deg"]), float(r["mass_kg"])): float(r["iae"]) for r in sel}
+        conditions = {condition_key(r): float(r["iae"]) for r in sel}
         if set(conditions) != set(frontier.points[0].condition_iae):
             continue
         mean_iae = float(np.mean(list(conditions.values())))

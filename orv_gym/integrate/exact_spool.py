@@ -11,20 +11,49 @@ import math
 from numba import njit
 
 from ..model import layout as L
+from ..model.plain import plain
 from ..model.system import evaluate, ledger_jacobian_offset
 from .rosenbrock import (
-    advance_state_and_ledgers,
+    accept_substep,
     factor_w,
     final_status,
     grown_step,
-    known_spool_stages,
-    project_on_stops,
     put_spools,
     shrunk_step,
+    solve_w,
     stage_views,
+    substep_bounds,
     work_start,
 )
 from .spool import spool_exact_advance
+
+
+@njit(cache=True, inline="always")
+def known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s):
+    """The two ROS2 stages of a substep with the spools a known input (their states at t + h in ``sp``).
+
+    ROS2 for the system augmented by time: the spool stage derivatives are
+    their rates at t (k1) and minus them (k2), the second stage sees the
+    spools at t + h. Leaves the unfiltered error estimate, spools zeroed, in
+    ``ystage``; ``f0`` and the factored W of the substep's start are inputs.
+    """
+    N = y.shape[0]
+    for r in range(N):
+        k1[r] = f0[r]
+    solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, plain(True))
+    for r in range(N):
+        ystage[r] = y[r] + h * k1[r]
+    put_spools(ystage, sp, i_s, ns)
+    evaluate(ystage, u, p, k2, g1, jac, plain(False), 0.0, work)
+    for r in range(N):
+        k2[r] -= 2.0 * k1[r]
+    for r in range(i_s, i_s + 3 * ns):
+        k2[r] = -f0[r]
+    solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, plain(True))
+    for r in range(N):
+        ystage[r] = 0.5 * h * (k1[r] + k2[r])
+    for r in range(i_s, i_s + 3 * ns):
+        ystage[r] = 0.0
 
 
 @njit(cache=True)
@@ -120,15 +149,15 @@ def error_norm_volumes(e, scale, n, i_s, ns):
     return err
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into fast.advance_method's one compiled version (see there)
 def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """:func:`advance` with exact spools, substeps that end at port edges, and error control off the spools.
 
     * The spools do not feel the hydraulics; each is stepped by
       :func:`spool_exact_advance` (closed form while its hysteresis term is
       saturated) and enters the rest's ROS2 step as a known function of time,
-      as in :func:`advance_known_spool` (ROS2 for the system augmented by
-      time: spool stage derivatives +-its rate at t, the second stage sees the
+      (:func:`known_spool_stages`: ROS2 for the system augmented by time,
+      spool stage derivatives +-its rate at t, the second stage sees the
       spool at t + h, the step keeps its order with this W).
     * A substep that would carry a spool across a port edge (a kink of the
       flow law in the spool position) is cut to end just past it: the
@@ -159,10 +188,9 @@ def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
         sc[3 * j] = scale[i_s + j]
         sc[3 * j + 1] = scale[i_s + ns + j]
         sc[3 * j + 2] = scale[i_s + 2 * ns + j]
-    h_min = dt * 1e-6
-    status = 0
+    h_min, h_ctrl = substep_bounds(dt, h_max, h_first)
+    status = plain(0)  # not a literal 0: accept_substep is compiled once, for an int
     t = 0.0
-    h_ctrl = min(h_first[0], h_max, dt)
     first = True
     steps = 0
     o_lj = ledger_jacobian_offset(n)
@@ -185,18 +213,14 @@ def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
             h = h_edge
             for j in range(ns):
                 _spool_at(y, u[j], h, p, sc[3 * j:3 * j + 3], sw, j, ns, i_s, sp[3 * j:3 * j + 3])
-        st = evaluate(y, u, p, f0, g0, jac, True, h, work)
+        st = evaluate(y, u, p, f0, g0, jac, plain(True), h, work)
         factor_w(jac, h, n, ns, wrr, piv, wss)
         known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s)
         err = error_norm_volumes(ystage, scale, n, i_s, ns)
         if err > 1.0 and h > h_min:
             h_ctrl = shrunk_step(h, err, h_min)
             continue
-        if st > status:
-            status = st
-        advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
-        put_spools(y, sp, i_s, ns)
-        project_on_stops(y, p)
+        status = accept_substep(y, quad, k1, k2, g0, g1, work, o_lj, h, p, sp, i_s, ns, status, st)
         t += h
         steps += 1
         h_new = grown_step(h, err, h_max)

@@ -5,8 +5,10 @@ Each loop lives in a module of its own, sharing the ROS2 pieces of
 
 * ``"exact_spool"`` (:mod:`.exact_spool`, the ``-v1`` envs' default): exact
   spools, substeps ending at port edges, step control on the arm and the fluid volumes;
-* ``"ros2"`` (:mod:`.ros2`, the ``-v0`` envs' solver): every state in one W;
-* ``"known_spool"`` (:mod:`.known_spool`): tried and not adopted, kept as the measured alternative.
+* ``"ros2"`` (:mod:`.ros2`, the ``-v0`` envs' solver): every state in one W.
+
+(The spool-as-known-input loop that was tried and not adopted, ``"known_spool"``,
+is retired: no result rests on it; docs/model.md section 9 keeps its numbers.)
 
 :class:`FastIntegrator` owns one loop's scratch buffers; :func:`advance_method`
 is the compiled dispatch the env kernel calls; :func:`error_scale` gives every
@@ -18,25 +20,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import types
+from numba import njit, types
 from numba.core.errors import TypingError
 from numba.extending import overload
 
 from ..model import layout as L
 from ..model.system import work_size
 from .exact_spool import advance_exact_spool, exact_spool_tail_size
-from .known_spool import advance_known_spool, known_spool_tail_size
 from .ros2 import advance
 
-__all__ = ["METHODS", "FastIntegrator", "advance", "advance_exact_spool", "advance_known_spool", "advance_method",
-           "error_scale", "method_code", "workspace_size"]
+__all__ = ["METHODS", "FastIntegrator", "advance", "advance_exact_spool", "advance_method", "error_scale",
+           "method_code", "workspace_size"]
 
 
 def workspace_size(n_units: int, n_spools: int) -> int:
-    """Scratch length of every loop: the ROS2 stages and the model's work array, then the spool loops' tail."""
+    """Scratch length of every loop: the ROS2 stages and the model's work array, then the exact-spool loop's tail."""
     N = L.state_size(n_units, n_spools)
-    tail = max(known_spool_tail_size(n_spools), exact_spool_tail_size(n_spools))
-    return 5 * N + 2 * L.N_QUAD + work_size(n_units) + tail
+    return 5 * N + 2 * L.N_QUAD + work_size(n_units) + exact_spool_tail_size(n_spools)
 
 
 # method="exact_spool" judges its substeps on the arm, the fluid volumes and the power
@@ -95,13 +95,12 @@ def error_scale(packed_params: np.ndarray, tolerance: float = 1.0, method: str =
 
 
 # the fast path's integrator loops, by name (``FastIntegrator(method=...)``, ``SolverParams.method``)
-METHODS = ("ros2", "known_spool", "exact_spool")
+METHODS = ("ros2", "exact_spool")
 DEFAULT_METHOD = "exact_spool"  # SolverParams.method's default (kept equal by a test)
 METHOD_ROS2 = 0
-METHOD_KNOWN_SPOOL = 1
-METHOD_EXACT_SPOOL = 2
-# the loops by method code, for callers from Python (each compiles on its own first call)
-LOOPS = (advance, advance_known_spool, advance_exact_spool)
+METHOD_EXACT_SPOOL = 1
+# the loops by method code (numba dispatchers; each compiles on its own when called from Python)
+LOOPS = (advance, advance_exact_spool)
 
 
 def method_code(method: str, packed_params: np.ndarray) -> int:
@@ -118,7 +117,7 @@ def method_code(method: str, packed_params: np.ndarray) -> int:
 
 
 def advance_method(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
-    """:func:`advance`, :func:`advance_known_spool` or :func:`advance_exact_spool` by ``method`` (``METHOD_*``).
+    """:func:`advance` or :func:`advance_exact_spool` by ``method`` (``METHOD_*``).
 
     For compiled callers only, with ``method`` a compile-time constant
     (``envs.kernel.KERNELS``): the loop is chosen while the caller is typed, so
@@ -128,6 +127,9 @@ def advance_method(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wr
     raise TypeError("advance_method is called from compiled code, with the method a compile-time constant")
 
 
+# one compiled version per loop, the loop inlined into it (the loops are inline="always"): the env
+# kernels' chain has no separate layer for the loop, whose code numba would otherwise optimize and
+# emit again in every library that calls it (each library holds a copy of all it calls)
 @overload(advance_method, jit_options={"cache": True})
 def _advance_method_overload(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     if not isinstance(method, types.IntegerLiteral) or not 0 <= method.literal_value < len(LOOPS):
@@ -140,35 +142,48 @@ def _advance_method_overload(method, y, quad, u, dt, h_max, h_first, p, scale, w
     return impl
 
 
+def _loop_entry(method: int):
+    """A Python-callable compiled :func:`advance_method` for loop ``method``: the env kernels' compiled loop."""
+
+    @njit(cache=True, nogil=True)
+    def advance_loop(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
+        return advance_method(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss)
+
+    return advance_loop
+
+
+# what FastIntegrator calls, by method code: a thin layer over the loop the env kernels compile (and cache)
+ENTRIES = tuple(_loop_entry(code) for code in range(len(METHODS)))
+
+
 class FastIntegrator:
     """Owns the scratch buffers and step-size memory of the fast path's loop for one system.
 
     ``substeps`` sets the largest substep, ``control_dt / substeps``;
     ``tolerance`` scales the per-state error scales of :func:`error_scale`;
     ``method`` picks the loop (``METHODS``: "ros2" :func:`advance`,
-    "known_spool" :func:`advance_known_spool`, "exact_spool"
-    :func:`advance_exact_spool`). ``known_spool=True`` is the older spelling
-    of ``method="known_spool"``.
+    "exact_spool" :func:`advance_exact_spool`).
     """
 
     def __init__(self, packed_params: np.ndarray, substeps: int = 10, tolerance: float = 1.0,
-                 known_spool: bool = False, method: str = DEFAULT_METHOD) -> None:
+                 method: str = DEFAULT_METHOD) -> None:
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
         if not (math.isfinite(tolerance) and tolerance > 0):
             raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
         self.params = packed_params
         self.substeps = int(substeps)
-        self.method = "known_spool" if known_spool else method
+        self.method = method
         self._method_code = method_code(self.method, packed_params)
-        self.known_spool = self._method_code == METHOD_KNOWN_SPOOL
         n = int(packed_params[L.P_N_UNITS])
         ns = 1 if int(packed_params[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
         N = L.state_size(n, ns)
         self._ws = np.zeros(workspace_size(n, ns))
         self._jac = np.zeros((N, N))
         self._wrr = np.zeros((n + 5, n + 5))
-        self._piv = np.zeros(n + 5, dtype=np.int64)
+        # float64 pivots, as in the env's block (envs/buffers.py): the loop called from here is then the same
+        # compiled version the env kernels call, not a second compile for int64 pivots
+        self._piv = np.zeros(n + 5)
         self._wss = np.zeros((ns, 9))
         self._scale = error_scale(packed_params, tolerance, self.method)
         self._h_first = np.array([np.inf])
@@ -179,7 +194,7 @@ class FastIntegrator:
         self.substeps_taken = 0
 
     def advance(self, y: np.ndarray, quad: np.ndarray, u: np.ndarray, dt: float) -> int:
-        status, steps = LOOPS[self._method_code](
+        status, steps = ENTRIES[self._method_code](
             y, quad, u, dt, dt / self.substeps, self._h_first, self.params, self._scale,
             self._ws, self._jac, self._wrr, self._piv, self._wss,
         )

@@ -12,17 +12,18 @@ from numba import njit
 from ..model import layout as L
 from ..model.arm import bundle_contraction
 from ..model.muscle import active_area, volume
+from ..model.plain import plain
 from ..model.system import evaluate, ledger_jacobian_offset
 from ..params import STRAIN_MARGIN
 from .rosenbrock import (
-    advance_state_and_ledgers,
+    accept_substep,
     factor_w,
     final_status,
     grown_step,
-    project_on_stops,
     shrunk_step,
     solve_w,
     stage_views,
+    substep_bounds,
     work_start,
 )
 
@@ -65,22 +66,23 @@ def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, 
     N = y.shape[0]
     n = int(p[L.P_N_UNITS])
     ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
-    status = evaluate(y, u, p, f0, g0, jac, True, h, work)
+    # plain(): the same compiled evaluate and solve_w for every call (a literal flag would compile each twice)
+    status = evaluate(y, u, p, f0, g0, jac, plain(True), h, work)
     factor_w(jac, h, n, ns, wrr, piv, wss)
     for r in range(N):
         k1[r] = f0[r]
-    solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp)
+    solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, plain(False))
     for r in range(N):
         ystage[r] = y[r] + h * k1[r]
     # want_jac=False leaves jac alone: solve_w still needs it for k2
-    evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
+    evaluate(ystage, u, p, k2, g1, jac, plain(False), 0.0, work)
     for r in range(N):
         k2[r] -= 2.0 * k1[r]
-    solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp)
+    solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, plain(False))
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into fast.advance_method's one compiled version (see there)
 def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """Advance state ``y`` and ledgers ``quad`` by ``dt`` with inputs ``u`` held; in place.
 
@@ -102,10 +104,9 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     ns = 1 if int(p[L.P_VALVE_TYPE]) == L.VALVE_ORV else n
     f0, k1, k2, ystage, tmp, g0, g1 = stage_views(ws, N)
     work = ws[work_start(N):]
-    h_min = dt * 1e-6
-    status = 0
+    h_min, h = substep_bounds(dt, h_max, h_first)
+    status = plain(0)  # not a literal 0: accept_substep is compiled once, for an int
     t = 0.0
-    h = min(h_first[0], h_max, dt)
     first = True
     steps = 0
     while t < dt * (1.0 - 1e-12):
@@ -115,19 +116,16 @@ def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
         # whose local errors the L-stable step damps at once do not shrink h
         for r in range(N):
             ystage[r] = 0.5 * h * (k1[r] + k2[r])
-        solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp)
+        solve_w(jac, h, n, ns, wrr, piv, wss, ystage, tmp, plain(False))
         err = error_norm(y, ystage, p, scale, n)
         if err > 1.0 and h > h_min:
             h = shrunk_step(h, err, h_min)
             continue
-        if st > status:
-            status = st
         # the volume ledgers take the same Rosenbrock stages as the state, their
         # Jacobian rows included, so that sum(m) - V_supply + V_vent and
         # V_gas - V_supply + V_pump - V_relief are conserved to rounding
-        o_lj = ledger_jacobian_offset(n)
-        advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N)
-        project_on_stops(y, p)
+        status = accept_substep(y, quad, k1, k2, g0, g1, work, ledger_jacobian_offset(n), h, p, tmp, plain(0), plain(0),
+                                status, st)
         t += h
         steps += 1
         if first:

@@ -19,8 +19,8 @@ substep, two right-hand-side evaluations, no Newton iteration.
 After each substep, coordinates that crossed a mechanical stop are projected
 onto it with their velocity into the stop removed (an inelastic stop).
 
-The loops themselves live one per module (:mod:`.ros2`, :mod:`.exact_spool`,
-:mod:`.known_spool`); :mod:`.fast` is the one interface to them.
+The loops themselves live one per module (:mod:`.ros2`, :mod:`.exact_spool`);
+:mod:`.fast` is the one interface to them.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import math
 from numba import njit
 
 from ..model import layout as L
-from ..model.system import N_LEDGER_ROWS, evaluate
+from ..model.system import N_LEDGER_ROWS
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
@@ -221,34 +221,6 @@ def advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N):
         y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
 
 
-@njit(cache=True, inline="always")
-def known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s):
-    """The two ROS2 stages of a substep with the spools a known input (their states at t + h in ``sp``).
-
-    ROS2 for the system augmented by time: the spool stage derivatives are
-    their rates at t (k1) and minus them (k2), the second stage sees the
-    spools at t + h. Leaves the unfiltered error estimate, spools zeroed, in
-    ``ystage``; ``f0`` and the factored W of the substep's start are inputs.
-    """
-    N = y.shape[0]
-    for r in range(N):
-        k1[r] = f0[r]
-    solve_w(jac, h, n, ns, wrr, piv, wss, k1, tmp, True)
-    for r in range(N):
-        ystage[r] = y[r] + h * k1[r]
-    put_spools(ystage, sp, i_s, ns)
-    evaluate(ystage, u, p, k2, g1, jac, False, 0.0, work)
-    for r in range(N):
-        k2[r] -= 2.0 * k1[r]
-    for r in range(i_s, i_s + 3 * ns):
-        k2[r] = -f0[r]
-    solve_w(jac, h, n, ns, wrr, piv, wss, k2, tmp, True)
-    for r in range(N):
-        ystage[r] = 0.5 * h * (k1[r] + k2[r])
-    for r in range(i_s, i_s + 3 * ns):
-        ystage[r] = 0.0
-
-
 @njit(cache=True)
 def put_spools(y, sp, i_s, ns):
     """Spool states (s, s', h per spool, in ``sp``) into the state vector's spool blocks."""
@@ -256,6 +228,27 @@ def put_spools(y, sp, i_s, ns):
         y[i_s + j] = sp[3 * j]
         y[i_s + ns + j] = sp[3 * j + 1]
         y[i_s + 2 * ns + j] = sp[3 * j + 2]
+
+
+@njit(cache=True)
+def substep_bounds(dt, h_max, h_first):
+    """(smallest substep, first substep to try) of a control period ``dt``: h_first[0] carries over, <= h_max."""
+    return dt * 1e-6, min(h_first[0], h_max, dt)
+
+
+@njit(cache=True)
+def accept_substep(y, quad, k1, k2, g0, g1, work, o_lj, h, p, sp, i_s, ns_given, status, substep_status):
+    """Take an accepted substep of size h; returns the period's worst status with the substep's.
+
+    State and ledgers from the stages (:func:`advance_state_and_ledgers`);
+    ``ns_given`` spools (0 when the spools are integrated with the rest) take
+    their states at t + h from ``sp`` (:func:`put_spools`) over the stage
+    update; then the stops (:func:`project_on_stops`).
+    """
+    advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, y.shape[0])
+    put_spools(y, sp, i_s, ns_given)
+    project_on_stops(y, p)
+    return max(status, substep_status)
 
 
 @njit(cache=True)

@@ -1,8 +1,10 @@
 """One dynamic spool (s, s', h) on its own: its right-hand side, 3 x 3 ROS2 substeps, the exact linear piece.
 
 The spools do not feel the hydraulics (no flow forces in the model), so the
-spool-as-known-input loops (:mod:`.exact_spool`, :mod:`.known_spool`) step each
-spool apart and feed it to the rest's ROS2 step as a known function of time.
+exact-spool loop (:mod:`.exact_spool`) steps each spool apart and feeds it to
+the rest's ROS2 step as a known function of time (:func:`spool_exact_advance`);
+:func:`spool_advance` (adaptive ROS2 substeps throughout) is its integrated
+check (tests/test_exact_spool.py).
 """
 
 from __future__ import annotations
@@ -125,6 +127,23 @@ def clamp_spool(state, s_min, s_max):
 
 
 @njit(cache=True)
+def spool_try(state, u, h, H, h_min, p, sc, sw, trial, s_min, s_max):
+    """One try of a 3 x 3 ROS2 substep of size h (of an interval H): (accepted, the next size to try).
+
+    Accepted (error norm <= 1, or h already at ``h_min``): ``state`` takes the
+    step, clamped on the stops, and the next size grows from h; rejected: the
+    state is left as it was and the next size shrinks.
+    """
+    err = spool_substep(state, u, h, p, sc, sw, trial)
+    if err > 1.0 and h > h_min:
+        return False, shrunk_step(h, err, h_min)
+    for r in range(3):
+        state[r] = trial[r]
+    clamp_spool(state, s_min, s_max)
+    return True, grown_step(h, err, H)
+
+
+@njit(cache=True)
 def spool_advance(state, u, H, p, sc, h_sp, sw):
     """Advance one dynamic spool (s, s', h) in ``state`` by H with the command u held, in place.
 
@@ -142,18 +161,13 @@ def spool_advance(state, u, H, p, sc, h_sp, sw):
     steps = 0
     while t < H * (1.0 - 1e-12):
         h = min(h, H - t)
-        err = spool_substep(state, u, h, p, sc, sw, trial)
-        if err > 1.0 and h > h_min:
-            h = shrunk_step(h, err, h_min)
-            continue
-        for r in range(3):
-            state[r] = trial[r]
-        clamp_spool(state, s_min, s_max)
-        t += h
-        steps += 1
-        # the next call starts from the last size that was not cut short by the end of the interval
-        h_sp[0] = h
-        h = grown_step(h, err, H)
+        tried = h
+        accepted, h = spool_try(state, u, h, H, h_min, p, sc, sw, trial, s_min, s_max)
+        if accepted:
+            t += tried
+            steps += 1
+            # the next call starts from the last size that was not cut short by the end of the interval
+            h_sp[0] = tried
     return steps
 
 
@@ -229,14 +243,9 @@ def spool_exact_advance(state, u, H, p, sc, h_start, sw):
             t += hi
             continue
         h = min(h, rem)
-        err = spool_substep(state, u, h, p, sc, sw, trial)
-        if err > 1.0 and h > h_min:
-            h = shrunk_step(h, err, h_min)
-            continue
-        for r in range(3):
-            state[r] = trial[r]
-        clamp_spool(state, s_min, s_max)
-        t += h
-        steps += 1
-        h = grown_step(h, err, H)
+        tried = h
+        accepted, h = spool_try(state, u, h, H, h_min, p, sc, sw, trial, s_min, s_max)
+        if accepted:
+            t += tried
+            steps += 1
     return steps

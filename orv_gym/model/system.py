@@ -24,6 +24,7 @@ from ..params import STRAIN_MARGIN
 from . import layout as L
 from .arm import bundle_contraction, load_torque, load_torque_slope
 from .muscle import active_area, active_area_slope, volume
+from .plain import plain
 from .power_unit import relief_flow, supply_pressure, supply_pressure_slope
 from .valves import (
     crossflow_opening,
@@ -135,8 +136,9 @@ def _gallery_flows(n, orv, Ps, cv, dp_tr, p, work):
         ports = np.empty(size, dtype=np.int64)
         for a in range(size):
             ports[a] = a if orv else g
-        _gallery_side(ports, c_supply, Ps, _W_S, _W_DS, dp_tr, cv, n, work, True)
-        _gallery_side(ports, c_return, 0.0, _W_R, _W_DR, dp_tr, cv, n, work, False)
+        # plain(): one compiled _gallery_side for both sides (a literal row index or flag would make two)
+        _gallery_side(ports, c_supply, Ps, plain(_W_S), plain(_W_DS), dp_tr, cv, n, work, plain(True))
+        _gallery_side(ports, c_return, 0.0, plain(_W_R), plain(_W_DR), dp_tr, cv, n, work, plain(False))
     for i in range(n):
         # a leak (a failed muscle) vents straight to the reservoir, beside its port
         leak = p[L.P_LEAK0 + i]

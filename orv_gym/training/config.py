@@ -23,6 +23,12 @@ HYPERPARAMS_DIR = Path(str(resources.files("orv_gym") / "hyperparams"))
 HYPERPARAMS_FILE = HYPERPARAMS_DIR  # the old name: the folder train.py reads <algo>.yml from by default
 # keys of a hyperparameter entry that are not constructor arguments (the Zoo's names)
 RUN_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "vec_env_wrapper")
+# What a bare ``python train.py`` trains: the README's recipe. PPO with its shipped hyperparameters
+# (hyperparams/ppo.yml: the learned k_th schedule, i.e. the "threshold" action mode, 500 000 steps on 8 envs, the
+# per-task normalized tracking reward on the ORV) on the latest ORV env, the 8 arms stepped in one compiled call.
+# Another algorithm or action mode is one flag away (--algo sac, --env-kwargs action_mode=residual).
+DEFAULT_ALGO = "ppo"
+DEFAULT_VEC_ENV = "batched"
 
 
 class TrainingError(ValueError):
