@@ -28,9 +28,10 @@ Sections
    timed the same way. The replay must land on the env's final state (checked);
    env minus plant is the cost of everything else in ``env.step`` (wrappers,
    argument handling, baseline controller, observation, info dict);
-4. verdicts against issue 12's targets: direct mode with uniform random
-   actions at most 6x Pendulum-v1's step cost, with the baseline's smooth
-   commands at most 2x (default wrappers, per env id). The env ids are the
+4. verdicts against issue 28's targets: direct mode with uniform random
+   actions at most 4x Pendulum-v1's step cost, with the baseline's smooth
+   commands at most 1.5x, residual and threshold modes (uniform random
+   actions) at most 2x (default wrappers, per env id; issue 12's were 6x and 2x). The env ids are the
    latest version's (``-v1``, default solver "exact_spool"); the two
    direct-mode configurations also run with the previous default
    ``solver_method="ros2"`` (the ``-v0`` solver; keys ``<valve>/<config>/ros2``,
@@ -69,8 +70,8 @@ from orv_gym.model.initial import initial_state  # noqa: E402
 from orv_gym.params import SolverParams, preset  # noqa: E402
 from orv_gym.simulation import ArmTask  # noqa: E402
 
-# direct-mode step cost / Pendulum-v1 step cost (issue 12)
-TARGETS = {"direct_random": 6.0, "direct_baseline_actions": 2.0}
+# step cost / Pendulum-v1 step cost (issue 28; issue 12's were 6x and 2x for the two direct-mode ones)
+TARGETS = {"direct_random": 4.0, "direct_baseline_actions": 1.5, "residual_random": 2.0, "threshold_random": 2.0}
 ENV_IDS = orv_gym.ENV_IDS
 PENDULUM = "Pendulum-v1"
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench_env.json"
@@ -323,19 +324,21 @@ def main(argv=None) -> int:
     # -- 4. verdicts ----------------------------------------------------------------------
     verdicts, target_met = [], {}
     for valve, env_id in ENV_IDS.items():
-        checks = [(f"{valve}/direct_random", "random actions"),
-                  (f"{valve}/direct_baseline_actions", "baseline actions (smooth)")]
+        checks = [(f"{valve}/direct_random", "direct mode, random actions"),
+                  (f"{valve}/direct_baseline_actions", "direct mode, baseline actions (smooth)"),
+                  (f"{valve}/residual_random", "residual mode, random actions"),
+                  (f"{valve}/threshold_random", "threshold mode, random actions")]
         checks += [(f"{valve}/{name}/{method}", f"{label}, solver_method={method}")
                    for method in VARIANT_METHODS
-                   for name, label in (("direct_random", "random actions"),
-                                       ("direct_baseline_actions", "baseline actions (smooth)"))]
+                   for name, label in (("direct_random", "direct mode, random actions"),
+                                       ("direct_baseline_actions", "direct mode, baseline actions (smooth)"))]
         for key, label in checks:
             res = env_results[key]
             TARGET_RATIO = TARGETS[key.split("/")[1]]
             met = res["ratio_to_pendulum"] <= TARGET_RATIO
             target_met[key] = met
             verdicts.append(
-                f"{env_id} direct mode, {label}: {'MET' if met else 'NOT MET'} "
+                f"{env_id} {label}: {'MET' if met else 'NOT MET'} "
                 f"({res['us_per_step_median']:.1f} us/step = {res['ratio_to_pendulum']:.1f}x Pendulum-v1's "
                 f"{pend:.1f} us/step; target <= {TARGET_RATIO:g}x = {TARGET_RATIO * pend:.1f} us)"
             )

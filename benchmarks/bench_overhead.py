@@ -4,13 +4,14 @@
 
 Each tree is measured in its own subprocess (its own ``orv_gym``), the two
 alternating, ``ROUNDS`` times; per tree the median over rounds. In each
-subprocess, for orv_gym/ORVArm-v0 in direct mode with a constant action (-0.2)
+subprocess, for ``ENV_ID`` in direct mode with a constant action (-0.2)
 action (smooth: the physics is the same in both trees) after ``reset(seed=0)``:
 
 * ``step_unwrapped_us``: ``env.unwrapped.step`` per call;
-* ``kernel_us``: the time inside the compiled ``kernel.env_step`` call
-  during those steps (a timer around it, its own cost subtracted), call
-  overhead (argument unboxing) included;
+* ``kernel_us``: the time inside the compiled step call (``kernel.KERNELS[..].env_step``,
+  or ``kernel.env_step`` in trees before the per-loop entry points) during
+  those steps (a timer around it, its own cost subtracted), call overhead
+  (argument unboxing) included;
 * ``python_us`` = step - kernel: action validation, bookkeeping, reward, the info dict;
 * ``empty_call_us``: one ``kernel.env_step`` call that runs no control period
   (m = 0): what the call itself costs (unboxing the arguments, plus building
@@ -32,10 +33,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+from _common import write_json
+
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "benchmarks" / "results" / "bench_overhead.json"
 ROUNDS = 5
 STEPS = 400
+ENV_ID = "orv_gym/ORVArm-v1"  # both trees must register it (the Python side does not depend on the solver)
 
 CHILD = r'''
 import sys, time, gc, json
@@ -45,7 +49,7 @@ import orv_gym
 import orv_gym.envs.kernel as K
 assert orv_gym.__file__.startswith(sys.argv[1]), orv_gym.__file__
 STEPS = int(sys.argv[2])
-env = gym.make("orv_gym/ORVArm-v0", action_mode="direct")
+env = gym.make(sys.argv[3], action_mode="direct")
 u = env.unwrapped
 a = np.full(env.action_space.shape, -0.2, np.float32)  # holds the arm, no termination
 pend = gym.make("Pendulum-v1")
@@ -57,10 +61,14 @@ def timer_cost():
         time.perf_counter(); time.perf_counter()
     return (time.perf_counter() - t0) / 10000
 
+PER_LOOP = hasattr(K, "KERNELS")  # the compiled step per fast-path loop (K.KERNELS[code].env_step)
+CODE = int(u._C[K.C_METHOD]) if PER_LOOP and hasattr(u, "_C") else 0
+STEP_KERNEL = K.KERNELS[CODE].env_step if PER_LOOP else K.env_step
+
 def run_unwrapped():
     u.reset(seed=0)
     spent = [0.0]
-    orig = K.env_step
+    orig = STEP_KERNEL
     def timed(*args):
         t0 = time.perf_counter()
         r = orig(*args)
@@ -71,12 +79,19 @@ def run_unwrapped():
         u.step(a)
     plain = time.perf_counter() - t0
     u.reset(seed=0)
-    K.env_step = timed
+    if PER_LOOP:
+        kernels = K.KERNELS
+        K.KERNELS = tuple(k._replace(env_step=timed) if i == CODE else k for i, k in enumerate(kernels))
+    else:
+        K.env_step = timed
     try:
         for _ in range(STEPS):
             u.step(a)
     finally:
-        K.env_step = orig
+        if PER_LOOP:
+            K.KERNELS = kernels
+        else:
+            K.env_step = orig
     return plain / STEPS, spent[0] / STEPS
 
 def run_wrapped(e, act):
@@ -91,7 +106,7 @@ def empty_call():
     obs = np.empty(u.observation_space.shape, np.float32)
     av = np.asarray(a, dtype=np.float64)
     if hasattr(u, "_C"):
-        call = lambda: K.env_step(u._F, u._C, av, obs, 0, u._k)
+        call = lambda: STEP_KERNEL(u._F, u._C, av, obs, 0, u._k)
     else:
         call = lambda: K.env_step(
             u._y, u._quad, av, u._mode, u.residual_scale_v, 0.4, 0, u._k,
@@ -141,8 +156,8 @@ print(json.dumps(res))
 '''
 
 
-def measure(tree: Path) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(tree), str(STEPS)], capture_output=True, text=True,
+def measure(tree: Path, steps: int = STEPS) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, str(tree), str(steps), ENV_ID], capture_output=True, text=True,
                          cwd="/tmp")
     if out.returncode:
         raise RuntimeError(f"{tree}: {out.stderr[-2000:]}")
@@ -153,14 +168,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--before", type=Path, required=True, help="checkout of the code before the change")
     ap.add_argument("--rounds", type=int, default=ROUNDS)
+    ap.add_argument("--steps", type=int, default=STEPS, help="steps per timed loop (more: less noise on a loaded machine)")
     args = ap.parse_args(argv)
     trees = {"before": args.before.resolve(), "after": REPO}
     load_start = [round(v, 2) for v in os.getloadavg()]
     runs = {k: [] for k in trees}
     for _ in range(args.rounds):
         for k, tree in trees.items():
-            runs[k].append(measure(tree))
-    result = {"load_average_start": load_start, "rounds": args.rounds, "steps": STEPS,
+            runs[k].append(measure(tree, args.steps))
+    result = {"load_average_start": load_start, "rounds": args.rounds, "steps": args.steps,
               "git_head": subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
                                          text=True).stdout.strip()}
     for k, rs in runs.items():
@@ -169,7 +185,8 @@ def main(argv=None) -> int:
     result["load_average_end"] = [round(v, 2) for v in os.getloadavg()]
     for key in ("python_us", "empty_call_us", "call_unboxing_us", "info_us", "wrapped_over_pendulum"):
         print(f"{key:24s} before {result['before'][key]:8.2f}   after {result['after'][key]:8.2f}")
-    OUT.write_text(json.dumps(result, indent=2) + "\n")
+    result["before_tree"], result["env_id"] = str(trees["before"]), ENV_ID
+    write_json(OUT, result)
     print(f"wrote {OUT}")
     return 0
 

@@ -158,12 +158,17 @@ def summarize(times: list[float], steps: int, sim_s: float) -> dict:
 
 
 @njit
-def replay_compiled(y, quad, commands, steps, dt, h_max, *scratch):
-    """The replay loop of section 3a inside one compiled function (no per-step dispatch)."""
+def replay_compiled(y, quad, commands, steps, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
+    """The replay loop of section 3a inside one compiled function (no per-step dispatch).
+
+    The scratch is spelled out (not ``*scratch``): numba would pass the loop's code through a tuple
+    and lose it as a compile-time constant, which ``advance_method`` needs.
+    """
     total = 0
     worst = 0
     for i in range(steps):
-        st, n = advance_method(LOOP_CODE, y, quad, commands[i], dt, h_max, *scratch)
+        st, n = advance_method(LOOP_CODE, y, quad, commands[i], dt, h_max, h_first, p, scale, ws, jac, wrr, piv,
+                               wss)
         total += n
         if st > worst:
             worst = st

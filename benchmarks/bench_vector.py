@@ -66,10 +66,10 @@ T. parallel threshold: the batched env with the serial kernel
    step and is re-seeded. A callback records the time spent collecting
    rollouts apart from the rest (gradient updates). Repeated
    ``sb3_repeats`` times, interleaved; the median is used;
-4. verdicts against issue 12's targets at N = 64 (``TARGETS``): residual
-   mode with zero action >= 1.2x SyncVectorEnv over Pendulum-v1, random
-   direct actions >= 2.5x SyncVectorEnv over our env (stated for an idle
-   2-core machine; the load is recorded).
+4. verdicts against issue 28's targets at N = 64 (``TARGETS``): residual
+   mode with zero action >= 1.5x SyncVectorEnv over Pendulum-v1, random
+   direct actions >= 4x SyncVectorEnv over our env (stated for an idle
+   2-core machine; the load is recorded; issue 12's were 1.2x and 2.5x).
 """
 
 from __future__ import annotations
@@ -94,6 +94,7 @@ import numba  # noqa: E402
 from _common import load_average, source_fingerprint, write_json  # noqa: E402
 
 import orv_gym  # noqa: E402,F401  (registers the ids)
+import orv_gym.envs.kernel as K  # noqa: E402
 import orv_gym.envs.vector as V  # noqa: E402
 
 ENV_ID = orv_gym.ENV_IDS["orv"]
@@ -105,8 +106,8 @@ CASES = {
     "direct_random": ("direct", "random"),
 }
 TARGET_N = 64
-# issue 12: (case, what the batched env is compared with) -> the least ratio
-TARGETS = {("residual_zero", "sync_pendulum"): 1.2, ("direct_random", "sync_ours"): 2.5}
+# issue 28: (case, what the batched env is compared with) -> the least ratio (issue 12's: 1.2 and 2.5)
+TARGETS = {("residual_zero", "sync_pendulum"): 1.5, ("direct_random", "sync_ours"): 4.0}
 THRESHOLD_NS = (1, 2, 4, 8, 16, 32, 64)  # parallel-threshold section: serial vs parallel kernel
 SEED = 0
 
@@ -337,7 +338,7 @@ def env_section(settings: dict) -> dict:
                 # serial kernel's work spread perfectly over the cores; and with free physics in both
                 # (SyncVectorEnv's step minus the same compiled work, over the batched env's Python side)
                 "ceiling_vs_sync_ours_free_python": (1e6 / s["env_steps_per_s_median"])
-                    / (b["kernel"]["kernel_us_per_env_step"] / max(1, numba.config.NUMBA_NUM_THREADS)),
+                    / (b["kernel"]["kernel_us_per_env_step"] / max(1, K.THREADS)),
                 "ceiling_vs_sync_ours_free_physics": max(
                     1e6 / s["env_steps_per_s_median"] - b["kernel"]["kernel_us_per_env_step"], 0.0)
                     / b["kernel"]["other_us_per_env_step"],
@@ -373,7 +374,8 @@ def threshold_section(settings: dict) -> dict:
         first = next((n for n in ns if all(m in wins for m in ns if m >= n)), None)
         crossover[case] = first
     return {"rows": rows, "crossover": crossover, "parallel_min_envs_in_code": V.PARALLEL_MIN_ENVS,
-            "numba_threads": numba.config.NUMBA_NUM_THREADS, "numba_threading_layer": numba.threading_layer()}
+            # the parallel kernel: the serial one on a block of rows per thread (envs/kernel.py THREADS)
+            "batch_threads": K.THREADS}
 
 
 # ---------------------------------------------------------------------------

@@ -10,7 +10,7 @@ For one valve and bundle size:
      the interpolation scheme and its cliff guard are chosen on it (lowest mean objective);
    * the test grid and the reference case: scored only, never tuned on;
    * the generalization draw: 40 tasks uniform over the task distribution plus 8 with masses up to 10 % beyond
-     its range (seed 2602): scored only, never tuned or selected on (issue 27's off-grid check);
+     its range (seed 2602): scored only, never tuned or selected on (the off-grid check of learned policies);
 2. write the table (docs/results/yardsticks/kth_table_<valve>_n<units>.npz) and its report
    (docs/results/yardsticks/kth_table_<valve>_n<units>.json): the sweep's cost, the scheme selection, and for
    every scored set the table, the global k_th (docs/results/learned/search/kth_<valve>_best.json) and the

@@ -330,7 +330,7 @@ def callgrind_section(steps: int) -> dict:
             text = dump.read_text()
             trigger = next((ln for ln in text.splitlines() if ln.startswith("desc: Trigger:")), "")
             name = trigger.split("Client Request: ")[-1].strip()
-            total = next((ln for ln in text.splitlines() if ln.startswith(("totals:", "summary:"))), None)
+            total = next((ln for ln in text.splitlines() if ln.startswith("totals:")), None)
             if total and "/" in name:
                 instructions[name] = int(total.split()[1])
     out = {"cpu_name": cpu_name}

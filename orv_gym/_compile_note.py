@@ -1,7 +1,8 @@
 """A one-line note on stderr when the compiled model is about to be built from an empty (or stale) numba cache.
 
-The first env of a process with a cold cache spends about 27 s in numba's
-compiler before its first step (``benchmarks/bench_coldstart.py``); without a
+The first env of a process with a cold cache spends about 30 s of CPU time
+in numba's compiler before its first step (``benchmarks/bench_coldstart.py``,
+``cold.process_cpu_s``; longer in wall time on a busy machine); without a
 word a user takes that for a hang. :func:`note_if_cold` prints the note once
 per process, only when the step kernel has no usable cache entry, and never
 fails (any surprise from numba's cache internals means: no note).
@@ -12,8 +13,8 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 30 s on a "
-        "busy 2-core machine; cached for later runs) ...")
+NOTE = ("orv_gym: compiling the simulation with numba (first use after installing or editing, about 30 s of one "
+        "core, longer on a busy machine; cached for later runs; `python -m orv_gym.precompile` does it once) ...")
 _state = {"done": False}
 
 

@@ -448,6 +448,31 @@ def _condition_means(rows: Sequence[dict], policy: str, valve: str) -> tuple[flo
     return float(np.mean([r["iae"] for r in mine])), float(eff)
 
 
+# the k_th values a trade-off figure names (the rest of a sweep stays unlabelled, so that labels do not pile up)
+LABELLED_KTH = (1.0, 0.95, 0.9, 0.85, 0.8, 0.7, 0.6, 0.5, 0.4)
+
+
+def _legible_labels(points: Sequence[tuple[float, tuple[float, float]]],
+                    min_separation: float = 0.07) -> list[tuple[float, tuple[float, float]]]:
+    """The points to label: round k_th values only, each at least ``min_separation`` of the axes' spans (log IAE,
+    efficiency) from every label kept before it, so that no two labels overlap."""
+    if not points:
+        return []
+    logs = [math.log10(p[0]) for _, p in points]
+    effs = [p[1] for _, p in points]
+    span_x = (max(logs) - min(logs)) or 1.0
+    span_y = (max(effs) - min(effs)) or 1.0
+    kept: list[tuple[float, tuple[float, float]]] = []
+    for kth, (iae, eff) in points:
+        if not any(abs(kth - k) < 1e-9 for k in LABELLED_KTH):
+            continue
+        x, y = (math.log10(iae) - min(logs)) / span_x, (eff - min(effs)) / span_y
+        if all(math.hypot(x - (math.log10(i) - min(logs)) / span_x, y - (e - min(effs)) / span_y) >= min_separation
+               for _, (i, e) in kept):
+            kept.append((kth, (iae, eff)))
+    return kept
+
+
 def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> None:
     """Mean IAE against mean efficiency per valve: the baseline at every k_th in ``rows``, every learned seed.
 
@@ -470,17 +495,10 @@ def plot_tradeoff(rows: Sequence[dict], over_seeds: dict, path: str | Path) -> N
         if points:
             ax.plot([p[0] for _, p in points], [p[1] for _, p in points], "o-", color="k", ms=5, lw=1.0,
                     label="baseline at each evaluated k_th")
-            labels: list[tuple[float, float, list[str]]] = []  # points closer than ~3 % share one label
-            for kth, (iae, eff) in points:
-                near = next((lab for lab in labels if abs(math.log(iae / lab[0])) < 0.03
-                             and abs(eff - lab[1]) < 0.01), None)
-                if near is None:
-                    labels.append((iae, eff, [f"{kth:g}"]))
-                else:
-                    near[2].append(f"{kth:g}")
-            for iae, eff, kths in labels:
-                ax.annotate("k_th " + ", ".join(kths), (iae, eff), textcoords="offset points", xytext=(5, -10),
-                            fontsize=7)
+            for kth, (iae, eff) in _legible_labels(points):
+                ax.annotate(f"{kth:g}", (iae, eff), textcoords="offset points", xytext=(4, 3), fontsize=7,
+                            annotation_clip=True)
+            ax.plot([], [], " ", label="numbers: the baseline's k_th")
         groups = [g for g in over_seeds["groups"] if g["valve"] == valve]
         for i, g in enumerate(groups):
             seeds: list[tuple[dict, tuple[float, float]]] = []

@@ -154,3 +154,17 @@ def test_bad_inputs_get_clear_errors():
         B.Restart("worst")
     with pytest.raises(B.BoundError, match="knots"):
         B.KnotResidual(np.zeros((10, 1)), 0.0, 1.0, knots=1)
+
+
+def test_held_action_rollout_reproduces_the_policys_own():
+    """A 5 ms policy recorded at 1 ms (its action held for 5 steps) runs the same episode as in its own env."""
+    from orv_gym.evaluation.policies import parse_policies
+
+    spec = parse_policies(str(REPO / "agents" / "models" / "orv_threshold"))[0]
+    cand = B.record_policy(spec, "orv", REF)
+    assert cand.info["agent_dt_steps"] == 5
+    assert cand.native_iae is not None and cand.iae == pytest.approx(cand.native_iae, rel=1e-12)
+    assert cand.kth is not None and cand.kth.shape == (500, 1)
+    assert np.all(cand.kth[0:5] == cand.kth[0])  # held for its agent period
+    # its k_th schedule replays bit for bit in threshold mode
+    assert B.replay("orv", 2, REF, "kth", cand.kth).episode_return == cand.episode_return

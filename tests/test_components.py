@@ -901,3 +901,37 @@ def test_numpy_scalars_are_accepted_and_bools_refused():
 def test_group_replaced_by_non_dataclass_is_a_parameter_error():
     with pytest.raises(ParameterError, match="muscle"):
         preset("default", muscle=5)
+
+
+def test_plain_passes_a_constant_as_a_plain_value_so_the_callee_compiles_once():
+    from numba import njit
+
+    from orv_gym.model.plain import plain
+
+    @njit
+    def callee(x, flag, k):
+        return x + (1.0 if flag else 0.0) + k
+
+    @njit
+    def caller(x):
+        return callee(x, plain(True), plain(2)) + callee(x, plain(False), plain(0))
+
+    @njit
+    def literal_caller(x):
+        return callee(x, True, 2) + callee(x, False, 0)
+
+    assert caller(1.0) == literal_caller(1.0) == 5.0
+    assert caller.py_func(1.0) == 5.0  # plain() is the identity outside compiled code too
+    plain_signatures = [s for s in callee.signatures if "Literal" not in str(s)]
+    assert len(plain_signatures) == 1
+    assert len(callee.signatures) == 3  # the literal calls compiled the callee once per constant set
+
+
+def test_retired_and_unknown_solver_methods_are_refused_by_name():
+    from orv_gym.integrate.fast import METHODS, FastIntegrator
+
+    assert METHODS == ("ros2", "exact_spool")
+    packed = L.pack_params(preset("default"))
+    for name in ("known_spool", "rk4"):
+        with pytest.raises(ValueError, match=name):
+            FastIntegrator(packed, method=name)

@@ -38,8 +38,8 @@ def test_the_site_builds_with_warnings_as_errors_and_every_reference_checked(tmp
     assert proc.returncode == 0, proc.stderr[-6000:]
     html = tmp_path / "html"
     for page in ("index", "getting-started", "environments", "environments/orv-arm", "environments/mvs-arm",
-                 "model", "baselines", "training", "learned-control", "reproduction", "performance", "sweeps",
-                 "robustness", "api", "development", "changelog"):
+                 "model", "baselines", "training", "learned-control", "yardsticks", "reproduction", "performance",
+                 "sweeps", "robustness", "api", "development", "changelog"):
         assert (html / f"{page}.html").is_file(), page
     # the generated parts are there: the env reference from the docstring, a results table from over_seeds.json
     orv_page = (html / "environments" / "orv-arm.html").read_text()

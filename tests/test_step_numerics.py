@@ -54,7 +54,8 @@ def _rollout(version, valve, mode, extra) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(SEED)
     observations, rewards, signals = [obs], [], []
     for _ in range(STEPS):
-        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(action)
         observations.append(obs)
         rewards.append(reward)
         signals.append(np.concatenate([

@@ -163,6 +163,59 @@ def test_parallel_kernel_equals_serial_bit_for_bit(env_id, mode):
     assert np.array_equal(serial._F, parallel._F)
 
 
+@pytest.mark.parametrize("threads", [2, 3, 8])
+def test_threaded_batch_splits_rows_into_blocks_and_equals_the_serial_kernel(monkeypatch, threads):
+    """Any number of row blocks (more threads than rows too), inactive rows left alone, one compiled kernel."""
+    from orv_gym.envs import kernel as K
+
+    monkeypatch.setattr(K, "THREADS", threads)
+    monkeypatch.setattr(K, "_pool", {})  # a pool of the patched size
+    n = 5
+    venvs = [gym.make_vec(ORV, num_envs=n, parallel=p, action_mode="direct", agent_dt=0.002) for p in (False, True)]
+    for venv in venvs:
+        venv.reset(seed=3)
+    kernels = K.KERNELS[int(venvs[0]._C[K.C_METHOD])]
+    rng = np.random.default_rng(4)
+    active = np.array([True, False, True, True, False])
+    for _ in range(20):
+        actions = rng.uniform(-1, 1, (n,) + venvs[0].single_action_space.shape)
+        outs = []
+        for venv, step in zip(venvs, (kernels.step_batch, kernels.step_batch_parallel)):
+            for i, env in enumerate(venv.envs):
+                if active[i]:
+                    venv._m[i] = env.prepare_step()
+                    venv._k0[i] = env.control_instant
+            step(active, venv._F, venv._C, actions, venv._obs, venv._m, venv._k0, venv._status)
+            outs.append((venv._F.copy(), venv._obs.copy(), venv._status.copy()))
+            for i, env in enumerate(venv.envs):
+                if active[i]:
+                    env.finish_step(int(venv._status[i]), venv._obs[i], want_info=False)
+        for x, y in zip(*outs):
+            assert np.array_equal(x, y)
+    assert len(kernels.step_batch.signatures) == 1  # row blocks are C-contiguous: the same compiled kernel
+
+
+def test_threaded_batch_works_in_a_forked_child():
+    """A pool made before a fork has no threads in the child: the child makes its own."""
+    import os
+
+    venv = gym.make_vec(ORV, num_envs=4, parallel=True)
+    venv.reset(seed=0)
+    zero = np.zeros(venv.action_space.shape, np.float32)
+    venv.step(zero)  # the parent's pool now exists
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: step, report, leave without running the parent's cleanup
+        try:
+            obs = venv.step(zero)[0]
+            os.write(write, b"ok" if np.all(np.isfinite(obs)) else b"nan")
+        finally:
+            os._exit(0)
+    os.close(write)
+    _, status = os.waitpid(pid, 0)
+    assert os.read(read, 16) == b"ok" and status == 0
+
+
 def test_kernel_choice_by_batch_size_and_measurement():
     from orv_gym.envs.vector import PARALLEL_MIN_ENVS, PROBE_CALLS
 

@@ -270,8 +270,8 @@ def _threaded(step_batch_for: Callable[..., None]) -> Callable[..., None]:
     Rows are independent and each runs the same compiled env step, so the
     results equal the serial kernel's bit for bit. Row blocks of the stacked
     C-contiguous arrays are C-contiguous themselves: the same compiled kernel
-    serves them (a prange kernel would be a second, costly compile: about a
-    fifth of the install's compile step, measured by benchmarks/bench_coldstart.py).
+    serves them (a ``numba.prange`` kernel, which this replaces, was a second,
+    costly compile of the whole env step).
     """
 
     def step_batch_threaded(active, F, C, actions, obs, m, k0, status) -> None:

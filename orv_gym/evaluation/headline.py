@@ -104,6 +104,9 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
                "failures"]
     if frontier:
         header.append("worst condition of each seed (seed: ratio)")
+    yardsticks = over_seeds.get("yardsticks") or {}
+    if yardsticks:
+        header += ["gap to the bound closed from the per-task table: IQM [95 % CI]", "P(seed > table) [95 % CI]"]
     body = []
     for g in over_seeds["groups"]:
         if any(part in g["group"] for part in exclude) or (include is not None and g["group"] not in include):
@@ -130,8 +133,22 @@ def results_table(over_seeds: Mapping[str, Any], exclude: Sequence[str] = (),
             per_seed = (f or {}).get("worst_matched_condition_ratio_per_seed") or {}
             cells.append(", ".join(f"{seed}: {fmt(ratio, '.2f')}" for seed, ratio in
                                    sorted(per_seed.items(), key=lambda item: int(item[0]))) or "n/a")
+        if yardsticks:
+            cells += _table_scores(yardsticks.get(g["valve"], {}), Path(g["group"]).name)
         body.append(cells)
     return markdown_table(header, body)
+
+
+def _table_scores(entry: Mapping[str, Any], group: str) -> list[str]:
+    """(the IQM of the gap closed from the table, P(group > table)) of a group, from over_seeds' ``yardsticks``."""
+    ref = (entry.get("references") or {}).get("table") or {}
+    g = (ref.get("groups") or {}).get(group)
+    p = (ref.get("probability_of_improvement") or {}).get(f"{group} > table")
+    if g is None or p is None:
+        return ["n/a", "n/a"]
+    iq = g["iqm"]
+    return [f"{iq['point']:.3f} [{iq['ci'][0]:.3f}, {iq['ci'][1]:.3f}]",
+            f"{p['point']:.2f} [{p['ci'][0]:.2f}, {p['ci'][1]:.2f}]"]
 
 
 def readme_block(over_seeds: Mapping[str, Any], models: Path) -> str:

@@ -12,7 +12,8 @@ references,
 * the **per-task table** (``baseline:kth=table`` rows,
   :mod:`orv_gym.yardsticks.table`),
 
-the share of the gap to the bound each seed closes on each condition
+the share of the gap to the bound each seed closes on each condition (returns
+under the default env's reward weights, :func:`row_return`)
 (:func:`orv_gym.yardsticks.scores.score_matrix`), aggregated with rliable's
 estimators (:func:`orv_gym.yardsticks.scores.aggregate_scores`): IQM over
 (seed, condition) with a stratified bootstrap CI, a performance profile, and
@@ -28,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Hashable, Mapping, Sequence
 from typing import Any
 
+from ..envs.config import RewardWeights
 from ..evaluation.formatting import markdown_table
 from ..result_rows import is_default_baseline
 from .scores import ScoreMatrix, aggregate_scores, best_global_kth, score_matrix
@@ -35,6 +37,7 @@ from .scores import ScoreMatrix, aggregate_scores, best_global_kth, score_matrix
 Condition = tuple[float, float]
 BOUND_CLASSES = ("valve", "kth")
 TABLE_KIND = "table"
+DEFAULT_WEIGHTS = RewardWeights()  # the benchmark's objective: the default env's reward
 # the experiments whose rows are the nominal plant on the grid: the grid itself and the frontier's k_th sweep
 NOMINAL_EXPERIMENTS = ("grid", "frontier")
 
@@ -43,16 +46,38 @@ def _key(r: Mapping[str, Any]) -> Condition:
     return float(r["dtheta_deg"]), float(r["mass_kg"])
 
 
+def row_return(r: Mapping[str, Any], weights: RewardWeights = DEFAULT_WEIGHTS) -> float:
+    """A row's return under the benchmark's objective: the default env's reward weights, whatever the policy's env.
+
+    A learned policy may have been trained (and so evaluated) with other reward weights (the shipped schedules:
+    ``reward_energy`` 3e-3); its row's ``episode_return`` is then its own env's. Every yardstick compares the
+    same objective, the default env's ``-(100 IAE + 1e-3 E_supply + 1 x failure)``, formed from the row's terms.
+    """
+    failed = str(r.get("status", "ok")) not in ("ok", "")
+    value = -(weights.tracking_per_rad_s * float(r["iae"]) + weights.energy_per_j * float(r["energy_supply_j"])
+              + weights.failure * failed)
+    return tie_rounded(value)
+
+
+RETURN_DECIMALS = 12
+
+
+def tie_rounded(value: float) -> float:
+    """A return rounded to 1e-12: two policies whose returns differ by less (summation order, a k_th that differs
+    in its 8th digit on a plateau) tie, so a tie is scored as one whichever reference the scores are taken from."""
+    return round(float(value), RETURN_DECIMALS)
+
+
 def bound_returns(records: Sequence[Mapping[str, Any]], valve: str, units: int, klass: str = "valve",
                   reward_energy: float = 1e-3) -> dict[Condition, float]:
     """{condition: the bound's return} of one valve, bundle size and class at the env's energy weight."""
-    return {_key(r): float(r["return"]) for r in records
+    return {_key(r): tie_rounded(r["return"]) for r in records
             if r["valve"] == valve and int(r["units"]) == int(units) and r["class"] == klass
             and abs(float(r["reward_energy"]) - reward_energy) <= 1e-12}
 
 
 def returns_of(rows: Sequence[Mapping[str, Any]], policy: str, valve: str) -> dict[Condition, float]:
-    return {_key(r): float(r["episode_return"]) for r in rows
+    return {_key(r): row_return(r) for r in rows
             if r["policy"] == policy and r["valve"] == valve and r.get("experiment", "grid") == "grid"}
 
 
@@ -62,7 +87,7 @@ def global_kth_returns(rows: Sequence[Mapping[str, Any]], valve: str,
     by_kth: dict[float, dict[Condition, float]] = {}
     for r in rows:
         if r["valve"] == valve and is_default_baseline(dict(r)) and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS:
-            by_kth.setdefault(float(r["kth"]), {})[_key(r)] = float(r["episode_return"])
+            by_kth.setdefault(float(r["kth"]), {})[_key(r)] = row_return(r)
     wanted = set(conditions)
     complete = {k: {c: v for c, v in ret.items() if c in wanted} for k, ret in by_kth.items() if wanted <= set(ret)}
     if not complete:
@@ -99,8 +124,10 @@ def group_yardstick_scores(rows: Sequence[Mapping[str, Any]], groups: Mapping[st
             by_seed: dict[Hashable, dict[Condition, float]] = {
                 s: returns_of(rows, label, valve) for s, label in sorted(seeds.items())}
             learned[name] = score_matrix(by_seed, ref, valve_bound, conditions=conditions)
-        yardsticks = {f"{other}": score_matrix({0: references[other]}, ref, valve_bound, conditions=conditions)
-                      for other in references if other != ref_name}
+        # every yardstick, the reference itself included (its scores are 0: P(group > it) is the share of
+        # (seed, condition) pairs that beat the reference, with rliable's CI)
+        yardsticks = {name: score_matrix({0: returns}, ref, valve_bound, conditions=conditions)
+                      for name, returns in references.items()}
         yardsticks["per-condition best k_th"] = score_matrix(
             {0: _per_condition_best(rows, valve, conditions)}, ref, valve_bound, conditions=conditions)
         entry = aggregate_scores(learned, yardsticks, reps=reps, seed=seed) if learned else {}
@@ -120,11 +147,11 @@ def _per_condition_best(rows: Sequence[Mapping[str, Any]], valve: str,
     for r in rows:
         if r["valve"] == valve and is_default_baseline(dict(r)) and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS:
             c = _key(r)
-            best[c] = max(best.get(c, float("-inf")), float(r["episode_return"]))
+            best[c] = max(best.get(c, float("-inf")), row_return(r))
     for r in rows:  # the table is a constant k_th per condition too
         if r["valve"] == valve and r["kind"] == TABLE_KIND and r.get("experiment", "grid") == "grid":
             c = _key(r)
-            best[c] = max(best.get(c, float("-inf")), float(r["episode_return"]))
+            best[c] = max(best.get(c, float("-inf")), row_return(r))
     return {c: best[c] for c in conditions}
 
 
@@ -139,9 +166,10 @@ def normalized_table(by_valve: Mapping[str, Mapping[str, Any]]) -> str:
                 iq = g["iqm"]
                 pis = {k.split(" > ")[1]: p for k, p in ref.get("probability_of_improvement", {}).items()
                        if k.startswith(name + " > ")}
-                pi_text = "; ".join(f"{y}: {p['point']:.2f} [{p['low']:.2f}, {p['high']:.2f}]" for y, p in pis.items())
+                pi_text = "; ".join(f"{y}: {p['point']:.2f} [{p['ci'][0]:.2f}, {p['ci'][1]:.2f}]"
+                                    for y, p in pis.items())
                 rows.append([valve.upper(), REFERENCE_NAMES.get(ref_name, ref_name), name, g["kind"], str(g["runs"]),
-                             f"{iq['point']:.3f} [{iq['low']:.3f}, {iq['high']:.3f}]", pi_text or "-",
+                             f"{iq['point']:.3f} [{iq['ci'][0]:.3f}, {iq['ci'][1]:.3f}]", pi_text or "-",
                              str(len(ref.get("zero_gap_conditions", [])))])
     return markdown_table(["valve", "reference (score 0)", "group", "kind", "seeds", "gap closed: IQM [95 % CI]",
                            "P(group > yardstick) [95 % CI]", "zero-gap conditions"], rows)

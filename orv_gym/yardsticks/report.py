@@ -44,6 +44,7 @@ from .normalized import (
     NOMINAL_EXPERIMENTS,
     global_kth_returns,
     normalized_table,
+    row_return,
     table_label,
 )
 
@@ -56,8 +57,13 @@ BOUNDS = {2: OUT / "bound_n2.json", 3: OUT / "bound_n3.json"}
 TRADEOFF = OUT / "bound_tradeoff.json"
 VALVES = ("orv", "mvs")
 COMMAND = "python -m orv_gym.yardsticks.report"
-RUNGS = ("study's global k_th", "best global k_th on the test grid", "per-task table",
+README = REPO / "README.md"
+README_START = f"<!-- yardsticks:start ({COMMAND}) -->"
+README_END = "<!-- yardsticks:end -->"
+RUNGS = ("baseline at k_th = 1", "study's global k_th", "best global k_th on these conditions", "per-task table",
          "per-condition best k_th", "best learned group", "bound: k_th schedule", "bound: valve commands")
+# the reference case's own evaluation (python evaluate.py ... --grid reference --frontier --out <this>)
+REFERENCE_ROWS = OUT / "reference_case" / "results.csv"
 
 Condition = tuple[float, float]
 
@@ -65,8 +71,8 @@ Condition = tuple[float, float]
 def read_rows(path: Path) -> list[dict[str, Any]]:
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    if rows and "episode_return" not in rows[0]:
-        raise ValueError(f"{path}: the rows carry no episode_return (rerun the evaluation with this version)")
+    if rows and "energy_supply_j" not in rows[0]:
+        raise ValueError(f"{path}: the rows carry no energy_supply_j (rerun the evaluation with this version)")
     return rows
 
 
@@ -81,7 +87,7 @@ def _metrics(rows: Sequence[Mapping[str, Any]], predicate, conditions: Sequence[
     if missing:
         raise ValueError(f"rows missing for conditions {missing[:3]}")
     pick = [by_c[c] for c in conditions]
-    return {"mean_return": float(np.mean([float(r["episode_return"]) for r in pick])),
+    return {"mean_return": float(np.mean([row_return(r) for r in pick])),
             "mean_iae": float(np.mean([float(r["iae"]) for r in pick])),
             "mean_efficiency": float(np.mean([float(r["efficiency"]) for r in pick]))}
 
@@ -116,21 +122,23 @@ def rungs(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]
                           and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS)
 
     out: dict[str, Any] = {}
-    out[RUNGS[0]] = {"kth": study_kth, **_metrics(rows, nominal_baseline(study_kth), conditions)}
+    if any(nominal_baseline(1.0)(r) for r in rows):
+        out[RUNGS[0]] = {"kth": 1.0, **_metrics(rows, nominal_baseline(1.0), conditions)}
+    out[RUNGS[1]] = {"kth": study_kth, **_metrics(rows, nominal_baseline(study_kth), conditions)}
     k_best, _ = global_kth_returns(rows, valve, conditions)
-    out[RUNGS[1]] = {"kth": k_best, **_metrics(rows, nominal_baseline(k_best), conditions)}
+    out[RUNGS[2]] = {"kth": k_best, **_metrics(rows, nominal_baseline(k_best), conditions)}
     tlabel = table_label(rows, valve)
     if tlabel is not None:
-        out[RUNGS[2]] = {"policy": tlabel, **_metrics(
+        out[RUNGS[3]] = {"policy": tlabel, **_metrics(
             rows, lambda r: r["valve"] == valve and r["policy"] == tlabel and r["experiment"] == "grid", conditions)}
     best: dict[Condition, Mapping[str, Any]] = {}
     for r in rows:
         if r["valve"] == valve and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS and (
                 is_default_baseline(dict(r)) or r["kind"] == "table"):
             c = _key(r)
-            if c not in best or float(r["episode_return"]) > float(best[c]["episode_return"]):
+            if c not in best or row_return(r) > row_return(best[c]):
                 best[c] = r
-    out[RUNGS[3]] = _metrics(list(best.values()), lambda r: True, conditions)
+    out[RUNGS[4]] = _metrics(list(best.values()), lambda r: True, conditions)
     groups = seed_groups_of(rows, valve)
     scored = []
     for name, seeds in groups.items():
@@ -139,9 +147,9 @@ def rungs(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]
         scored.append((iqm(np.array([s["mean_return"] for s in per_seed])), name, per_seed))
     if scored:
         _, name, per_seed = max(scored)
-        out[RUNGS[4]] = {"group": name, "seeds": len(per_seed),
+        out[RUNGS[5]] = {"group": name, "seeds": len(per_seed),
                          **{k: float(iqm(np.array([s[k] for s in per_seed]))) for k in per_seed[0]}}
-    for rung, klass in ((RUNGS[5], "kth"), (RUNGS[6], "valve")):
+    for rung, klass in ((RUNGS[6], "kth"), (RUNGS[7], "valve")):
         m = _bound_metrics(records, valve, units, klass, conditions)
         if m is not None:
             out[rung] = m
@@ -161,10 +169,11 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
     report: dict[str, Any] = {"command": COMMAND, "bundles": {}}
     for units in units_list:
         rows_path, bound_path = ROWS[units], BOUNDS[units]
-        if not rows_path.is_file() or not bound_path.is_file():
+        if not rows_path.is_file():
             continue
         rows = read_rows(rows_path)
-        records = json.loads(bound_path.read_text())["records"]
+        # without a bound file the bound's rungs are left out (n/a), the others stand
+        records = json.loads(bound_path.read_text())["records"] if bound_path.is_file() else []
         over_seeds = json.loads((rows_path.parent / "over_seeds.json").read_text())
         study = _reference_kths(over_seeds)
         conditions = sorted({_key(r) for r in rows if r["experiment"] == "grid"})
@@ -181,14 +190,34 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
                          and abs(float(r["mass_kg"]) - 2.2) < 1e-9]
             v_entry["reference_case_rows"] = len(reference)
             entry["valves"][valve] = v_entry
-        entry["orv_vs_mvs"] = {
-            rung: {"iae_ratio": entry["valves"]["orv"]["rungs"][rung]["mean_iae"]
-                   / entry["valves"]["mvs"]["rungs"][rung]["mean_iae"],
-                   "efficiency_diff": entry["valves"]["orv"]["rungs"][rung]["mean_efficiency"]
-                   - entry["valves"]["mvs"]["rungs"][rung]["mean_efficiency"]}
-            for rung in RUNGS if all(rung in entry["valves"].get(v, {}).get("rungs", {}) for v in VALVES)}
+        entry["orv_vs_mvs"] = _orv_vs_mvs(entry)
         report["bundles"][str(units)] = entry
+    if REFERENCE_ROWS.is_file() and BOUNDS[2].is_file():
+        report["reference_case"] = reference_case(read_rows(REFERENCE_ROWS),
+                                                  json.loads(BOUNDS[2].read_text())["records"],
+                                                  json.loads((REFERENCE_ROWS.parent / "over_seeds.json").read_text()))
     return report
+
+
+def reference_case(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]],
+                   over_seeds: Mapping[str, Any]) -> dict[str, Any]:
+    """Every rung on the study's reference case (20 deg, 2.2 kg; two muscles), where finding 1 is stated."""
+    study = _reference_kths(over_seeds)
+    conditions = [(20.0, 2.2)]
+    entry: dict[str, Any] = {"conditions": [list(c) for c in conditions], "valves": {}}
+    for valve in VALVES:
+        if valve in study:
+            entry["valves"][valve] = {"rungs": rungs(rows, records, valve, 2, study[valve], conditions)}
+    entry["orv_vs_mvs"] = _orv_vs_mvs(entry)
+    return entry
+
+
+def _orv_vs_mvs(entry: Mapping[str, Any]) -> dict[str, Any]:
+    valves = entry["valves"]
+    return {rung: {"iae_ratio": valves["orv"]["rungs"][rung]["mean_iae"] / valves["mvs"]["rungs"][rung]["mean_iae"],
+                   "efficiency_diff": valves["orv"]["rungs"][rung]["mean_efficiency"]
+                   - valves["mvs"]["rungs"][rung]["mean_efficiency"]}
+            for rung in RUNGS if all(rung in valves.get(v, {}).get("rungs", {}) for v in VALVES)}
 
 
 def _n(x: float, spec: str = ".3g") -> str:
@@ -212,30 +241,152 @@ def rung_table(entry: Mapping[str, Any]) -> str:
 
 
 def verdict(entry: Mapping[str, Any]) -> str:
-    """Which valve tracks better at each rung (findings 1 and 4: the ORV's IAE below the MVS's)."""
+    """Which valve tracks better at each rung (findings 1 and 4: the ORV's IAE below the MVS's, at k_th = 1)."""
     cmp = entry.get("orv_vs_mvs", {})
-    better = [r for r in RUNGS if r in cmp and cmp[r]["iae_ratio"] < 0.99]
-    worse = [r for r in RUNGS if r in cmp and cmp[r]["iae_ratio"] > 1.01]
-    level = [r for r in RUNGS if r in cmp and r not in better and r not in worse]
+    rungs_ = [r for r in RUNGS if r in cmp]
+    better = [r for r in rungs_ if cmp[r]["iae_ratio"] < 0.99]
+    worse = [r for r in rungs_ if cmp[r]["iae_ratio"] > 1.01]
+    level = [r for r in rungs_ if r not in better and r not in worse]
+
+    def which(names: Sequence[str]) -> str:
+        return "at every rung" if len(names) == len(rungs_) else "with " + ", ".join(names)
+
     parts = []
     if better:
-        parts.append("the ORV tracks better (mean IAE more than 1 % below the MVS's) with " + ", ".join(better))
+        parts.append("the ORV tracks better (mean IAE more than 1 % below the MVS's) " + which(better))
     if worse:
-        parts.append("the MVS tracks better with " + ", ".join(worse))
+        parts.append("the MVS tracks better (the ORV's mean IAE more than 1 % above) " + which(worse))
     if level:
-        parts.append("the two are level (within 1 %) with " + ", ".join(level))
+        parts.append("the two are level (within 1 %) " + which(level))
     return "; ".join(parts) + "." if parts else "no rung has both valves."
+
+
+def table_reports(units: int) -> dict[str, Any]:
+    """The k_th tables' own reports (benchmarks/kth_table.py): scheme, selection, cost and scores per set."""
+    out = {}
+    for v in VALVES:
+        path = OUT / f"kth_table_{v}_n{units}.json"
+        if path.is_file():
+            d = json.loads(path.read_text())
+            out[v] = {"scheme": d["scheme"], "guard": d["guard"], "cost": d["cost"], "selection": d["selection"],
+                      "sets": {name: {who: {k: e[who][k] for k in ("mean_objective", "mean_iae", "mean_efficiency")}
+                                      for who in ("table", "per_condition_best", "global_kth")}
+                               for name, e in d["sets"].items()},
+                      "conditions": {name: len(e["conditions"]) for name, e in d["sets"].items()}}
+    return out
+
+
+def table_section(tables: Mapping[str, Any]) -> str:
+    rows = []
+    for v, t in tables.items():
+        for name in ("validation", "test", "generalization"):
+            e = t["sets"][name]
+            rows.append([v.upper(), f"{t['scheme']} (guard {t['guard']:g})", name, str(t["conditions"][name]),
+                         f"{e['table']['mean_objective']:.4f}", f"{e['per_condition_best']['mean_objective']:.4f}",
+                         f"{e['global_kth']['mean_objective']:.4f}"])
+    costs = "; ".join(f"{v.upper()} {t['cost']['total_wall_s']:.0f} s" for v, t in tables.items())
+    return (markdown_table(["valve", "scheme (chosen on validation)", "set", "conditions",
+                            "table: mean objective", "per-condition best k_th", "global k_th"], rows)
+            + f"\n\nThe sweep's cost (every set, one process, shared machine): {costs}.\n")
+
+
+def bound_section(units: int) -> str:
+    path = BOUNDS[units]
+    if not path.is_file():
+        return "No bound file.\n"
+    data = json.loads(path.read_text())
+    rows = []
+    for key, sm in sorted(data["summary"].items()):
+        valve, n, klass, energy = key.split("|")
+        recs = [r for r in data["records"] if r["valve"] == valve and f"n{r['units']}" == n and r["class"] == klass
+                and f"e{r['reward_energy']:g}" == energy]
+        if not recs:
+            continue
+        frac = {f: float(np.mean([r["best_at"][f] for r in recs])) for f in ("0.5", "0.75", "1.0")}
+        rows.append([valve.upper(), klass, energy.removeprefix("e"), str(sm["conditions"]),
+                     "yes" if sm["holds_everywhere"] else "**no**", f"{frac['0.5']:.4f}", f"{frac['0.75']:.4f}",
+                     f"{frac['1.0']:.4f}", str(sm["evaluations"]), f"{sm['wall_s']:.0f}"])
+    return markdown_table(["valve", "class", "energy weight", "conditions", "at least every candidate",
+                           "mean best return at 50 % of the budget", "at 75 %", "at 100 %", "evaluations",
+                           "wall s"], rows) + "\n"
 
 
 def summary_markdown(report: Mapping[str, Any]) -> str:
     lines = ["# Yardsticks: ORV against MVS at every rung, learned groups against the bound\n",
              f"Generated by `{COMMAND}` from the result files; every number is in `yardsticks.json`.\n"]
+    if "reference_case" in report:
+        lines.append("## The reference case (20 deg, 2.2 kg, two muscles)\n")
+        lines.append(rung_table(report["reference_case"]) + "\n")
+        lines.append(f"On the reference case {verdict(report['reference_case'])}\n")
     for units, entry in report["bundles"].items():
         lines.append(f"## {units} muscles: the test grid ({len(entry['conditions'])} conditions)\n")
         lines.append(rung_table(entry) + "\n")
         lines.append(f"At this bundle size {verdict(entry)}\n")
         lines.append("### Normalized scores: the share of the gap from the reference to the bound (valve commands)"
                      " closed\n")
+        lines.append(normalized_table({v: e["normalized"] for v, e in entry["valves"].items()
+                                       if "normalized" in e}) + "\n")
+        lines.append("### The per-task k_th tables\n")
+        lines.append(table_section(table_reports(int(units))))
+        lines.append("### The bound's convergence (every condition of its file, the reference case included)\n")
+        lines.append(bound_section(int(units)))
+    return "\n".join(lines)
+
+
+def learned_sentences(entry: Mapping[str, Any]) -> list[str]:
+    """What the learned groups are worth against the table and the bound, per valve, from the report's numbers."""
+    out = []
+    for v in VALVES:
+        vals = entry["valves"].get(v)
+        if not vals or "normalized" not in vals or "references" not in vals["normalized"]:
+            continue
+        r = vals["rungs"]
+        best = r.get(RUNGS[5])
+        ref = vals["normalized"]["references"].get("table")
+        if not best or not ref or best["group"] not in ref.get("groups", {}):
+            continue
+        g = ref["groups"][best["group"]]["iqm"]
+        p = ref.get("probability_of_improvement", {}).get(f"{best['group']} > per-condition best k_th")
+        words = (f"{v.upper()}: the best learned group ({best['group']}, {best['seeds']} seeds) has a mean return of "
+                 f"{best['mean_return']:.4f} (IQM over seeds) against the per-task table's "
+                 f"{r[RUNGS[3]]['mean_return']:.4f}, the per-condition best k_th's "
+                 f"{r[RUNGS[4]]['mean_return']:.4f} and "
+                 f"the bound's {r[RUNGS[7]]['mean_return']:.4f}; it closes {g['point']:.2f} "
+                 f"[{g['ci'][0]:.2f}, {g['ci'][1]:.2f}] of the gap from the table to the bound (IQM over seed x "
+                 "condition, 95 % CI)")
+        if p:
+            words += f", and beats the per-condition best k_th with probability {p['point']:.2f}"
+        out.append(words + ".")
+    return out
+
+
+def readme_block(report: Mapping[str, Any]) -> str:
+    lines = [README_START, "", "![ORV against MVS at every rung](docs/figures/valves_every_rung.png)", ""]
+    for units, entry in report["bundles"].items():
+        lines += [f"**{units} muscles** ({len(entry['conditions'])} test conditions; mean over them):", "",
+                  rung_table(entry), "", f"With {units} muscles {verdict(entry)}", ""]
+        lines += [f"- {s}" for s in learned_sentences(entry)] + [""]
+    if "reference_case" in report:
+        ref = report["reference_case"]
+        lines += ["**The reference case** (20 deg, 2.2 kg), where the study states the ORV's edge (finding 1):", "",
+                  rung_table(ref), "", f"On the reference case {verdict(ref)}", ""]
+    lines.append(README_END)
+    return "\n".join(lines)
+
+
+def replace_readme_block(readme: str, block: str) -> str:
+    start, end = readme.find(README_START), readme.find(README_END)
+    if start < 0 or end < start:
+        raise ValueError(f"the README has no yardsticks block ({README_START} ... {README_END})")
+    return readme[:start] + block + readme[end + len(README_END):]
+
+
+def learned_markdown(report: Mapping[str, Any]) -> str:
+    """The learned-control page's part: what the learned groups are worth against the table and the bound."""
+    lines = [f"Generated by `{COMMAND}` (`docs/results/yardsticks/learned.md`).\n"]
+    for units, entry in report["bundles"].items():
+        lines.append(f"**{units} muscles, test grid:**\n")
+        lines += [f"- {s}" for s in learned_sentences(entry)] + [""]
         lines.append(normalized_table({v: e["normalized"] for v, e in entry["valves"].items()
                                        if "normalized" in e}) + "\n")
     return "\n".join(lines)
@@ -248,10 +399,10 @@ def figure(report: Mapping[str, Any], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     bundles = list(report["bundles"].items())
-    fig, axes = plt.subplots(1, len(bundles), figsize=(6.4 * len(bundles), 5.0), squeeze=False)
+    fig, axes = plt.subplots(1, len(bundles), figsize=(6.0 * len(bundles) + 2.6, 5.2), squeeze=False)
     colors = {"orv": "tab:blue", "mvs": "tab:orange"}
-    markers = {RUNGS[0]: "o", RUNGS[1]: "s", RUNGS[2]: "D", RUNGS[3]: "v", RUNGS[4]: "P", RUNGS[5]: "*",
-               RUNGS[6]: "X"}
+    markers = {RUNGS[0]: "h", RUNGS[1]: "o", RUNGS[2]: "s", RUNGS[3]: "D", RUNGS[4]: "v", RUNGS[5]: "P",
+               RUNGS[6]: "*", RUNGS[7]: "X"}
     for ax, (units, entry) in zip(axes[0], bundles):
         for v in VALVES:
             vals = entry["valves"].get(v)
@@ -276,11 +427,13 @@ def figure(report: Mapping[str, Any], path: Path) -> Path:
         ax.scatter([], [], s=10, color="grey", alpha=0.5, label="learned seeds (every group)")
         ax.set_xscale("log")
         ax.set_xlabel("mean IAE over the test grid (rad s)")
+        ax.set_ylim(top=max(ax.get_ylim()[1], 0.585))
         ax.set_ylabel("mean efficiency")
         ax.set_title(f"{units} muscles: ORV (blue) against MVS (orange)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="lower right")
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="center right")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0 - 2.4 / fig.get_figwidth(), 1.0))
     out = save_figure(fig, path)
     plt.close(fig)
     return out
@@ -304,7 +457,7 @@ def table_family(rows: Sequence[Mapping[str, Any]], valve: str) -> list[dict[str
         out.append({"policy": label, "energy_weight": weight, "conditions": len(rs),
                     "mean_iae": float(np.mean([float(r["iae"]) for r in rs])),
                     "mean_efficiency": float(np.mean([float(r["efficiency"]) for r in rs])),
-                    "mean_return": float(np.mean([float(r["episode_return"]) for r in rs]))})
+                    "mean_return": float(np.mean([row_return(r) for r in rs]))})
     return sorted(out, key=lambda f: f["energy_weight"])
 
 
@@ -321,12 +474,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--figures", type=Path, default=FIGURES)
+    ap.add_argument("--readme", type=Path, default=README, help="the README whose yardsticks block is rewritten")
+    ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if the README's block is stale")
     args = ap.parse_args(argv)
     report = build()
     if not report["bundles"]:
-        raise SystemExit("no bundle has both its evaluation rows and its bound file")
+        raise SystemExit("no bundle has its evaluation rows")
+    readme = args.readme.read_text()
+    new_readme = replace_readme_block(readme, readme_block(report))
+    if args.check:
+        if new_readme != readme:
+            print(f"{args.readme}: the yardsticks block is stale; run {COMMAND}")
+            return 1
+        return 0
+    atomic_write_text(args.readme, new_readme)
     atomic_write_text(args.out / "yardsticks.json", json.dumps(report, indent=1) + "\n")
     atomic_write_text(args.out / "summary.md", summary_markdown(report))
+    atomic_write_text(args.out / "learned.md", learned_markdown(report))
     figure(report, args.figures / "valves_every_rung.png")
     print(f"wrote {args.out / 'yardsticks.json'}, {args.out / 'summary.md'}, {args.figures / 'valves_every_rung.png'}")
     return 0
