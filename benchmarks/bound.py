@@ -295,6 +295,35 @@ def _f(v: Any, fmt: str = ".4g") -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def tradeoff_table(out_dir: Path) -> list[str]:
+    """The valve bound's (IAE, efficiency) at each energy weight on the trade-off's conditions (x1: the n2 part)."""
+    t_path, n_path = out_dir / "bound_tradeoff.json", out_dir / "bound_n2.json"
+    if not (t_path.is_file() and n_path.is_file()):
+        return []
+    wanted = {(float(r), float(m)) for r, m in conditions_of_pairs("tradeoff")}
+    recs = json.loads(t_path.read_text())["records"] + [
+        r for r in json.loads(n_path.read_text())["records"]
+        if r["class"] == "valve" and (r["dtheta_deg"], r["mass_kg"]) in wanted]
+    weights = sorted({r["reward_energy"] for r in recs})
+    lines = ["## The valve bound's trade-off: IAE (rad s) / efficiency at each reward_energy", "",
+             "| valve | condition | " + " | ".join(f"e = {w:g}" for w in weights) + " |",
+             "|---|---|" + "---|" * len(weights)]
+    for v in VALVE_ORDER:
+        for c in sorted(wanted):
+            by_w = {r["reward_energy"]: r for r in recs if r["valve"] == v and (r["dtheta_deg"], r["mass_kg"]) == c}
+            if by_w:
+                cells = [f"{by_w[w]['iae']:.3g} / {_f(by_w[w]['efficiency'])}" if w in by_w else "-" for w in weights]
+                lines.append(f"| {v} | {c[0]:g} / {c[1]:g} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+VALVE_ORDER = ("orv", "mvs")
+
+
+def conditions_of_pairs(part: str) -> list[tuple[float, float]]:
+    return [(c.dtheta_deg, c.mass_kg) for c in conditions_of(part)]
+
+
 def report(out_dir: Path) -> Path:
     """``bound_summary.md``: the parts' overall figures, per-condition gaps and warm starts, the trade-off."""
     lines = ["# The per-task bound (benchmarks/bound.py)", "",
@@ -328,6 +357,7 @@ def report(out_dir: Path) -> Path:
                 f"{r['best_at']['0.5']:.5g} | {r['best_at']['0.75']:.5g} | {r['iae']:.4g} | {_f(r['efficiency'])} | "
                 f"{r['bound_at_least_every_candidate']} |")
         lines.append("")
+    lines += tradeoff_table(out_dir)
     path = out_dir / "bound_summary.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path

@@ -42,8 +42,8 @@ sys.path.insert(0, str(ROOT))
 from orv_gym.atomic_files import atomic_write_text  # noqa: E402
 from orv_gym.tasks import (  # noqa: E402
     REFERENCE_CONDITION,
-    TEST_RISES_DEG,
     TEST_MASSES_KG,
+    TEST_RISES_DEG,
     UNITS3_MASS_RANGE_KG,
     UNITS3_TEST_MASSES_KG,
 )

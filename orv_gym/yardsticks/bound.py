@@ -2,7 +2,7 @@
 
 On the nominal, deterministic plant a closed-loop policy's roll-out is one
 open-loop command sequence, so the best sequence for a task bounds every
-policy on that task. Two classes of sequence (:data:`CLASSES`):
+policy on that task. Two classes of sequence (``CLASSES``):
 
 * ``"kth"``: a k_th schedule over time, one threshold per 1 ms step, run in the
   env's ``action_mode="threshold"`` (the baseline recruits with it). It bounds
@@ -26,7 +26,7 @@ come from the warm start. Restarts from the best sequence found so far with
 shifted knots (``knot_shift``) add another K-knot residual on top, so a chain
 of restarts reaches further, never beyond what the restarts' sums can express.
 
-Optimizer: CMA-ES from :mod:`cma` (well kept, handles box bounds on the
+Optimizer: CMA-ES from ``cma`` (well kept, handles box bounds on the
 residual and restarts, derivative-free, so the cliffs of the recruitment
 logic do no harm beyond its own sampling; each generation's population is one
 batch of roll-outs). Every run starts with the warm start itself, so the
@@ -432,7 +432,7 @@ def record_policy(spec: Any, valve: str, condition: Condition, reward_energy: fl
                   source: str = "learned", check_native: bool = True) -> Candidate:
     """Roll out a policy spec (:mod:`orv_gym.evaluation.policies`) on ``condition``, recording every 1 ms command.
 
-    The policy acts through its own actor (:func:`make_actor`, built on its
+    The policy acts through its own actor (``orv_gym.evaluation.actors.make_actor``, built on its
     own env so that every trained setting is checked) on the observations of a
     1 ms env of the same settings, its action held for its agent period; the
     1 ms env runs the bound's reward weights. ``check_native``: also roll it out

@@ -42,6 +42,7 @@ from ..result_rows import is_default_baseline
 from ..sweeps.stats import iqm
 from .normalized import (
     NOMINAL_EXPERIMENTS,
+    bound_returns,
     global_kth_returns,
     normalized_table,
     row_return,
@@ -152,8 +153,30 @@ def rungs(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]
     for rung, klass in ((RUNGS[6], "kth"), (RUNGS[7], "valve")):
         m = _bound_metrics(records, valve, units, klass, conditions)
         if m is not None:
-            out[rung] = m
+            out[rung] = {**m, "below_an_evaluated_policy_on": _bound_misses(rows, records, valve, units, klass,
+                                                                            conditions)}
     return out
+
+
+def _bound_misses(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]], valve: str, units: int,
+                  klass: str, conditions: Sequence[Condition]) -> list[str]:
+    """The conditions where an evaluated policy of the bound's class beats it (there it bounds nothing).
+
+    Class ``kth`` bounds the policies that act through the threshold (threshold mode: the table, the learned
+    schedules; the baseline at k_th >= 0.4, the threshold mode's range); class ``valve`` bounds every policy.
+    """
+    bound = {c: v for c, v in bound_returns(records, valve, units, klass).items() if c in set(conditions)}
+    misses = set()
+    for r in rows:
+        c = _key(r)
+        if r["valve"] != valve or c not in bound or r.get("experiment", "grid") not in NOMINAL_EXPERIMENTS:
+            continue
+        if klass == "kth" and not (r.get("action_mode") == "threshold"
+                                   or (r["kind"] == "baseline" and float(r["kth"]) >= 0.4 - 1e-12)):
+            continue
+        if row_return(r) > bound[c] + 1e-9 * abs(bound[c]):
+            misses.add(c)
+    return [f"{a:g}/{b:g}" for a, b in sorted(misses)]
 
 
 def _reference_kths(over_seeds: Mapping[str, Any]) -> dict[str, float]:
@@ -192,6 +215,7 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
             entry["valves"][valve] = v_entry
         entry["orv_vs_mvs"] = _orv_vs_mvs(entry)
         report["bundles"][str(units)] = entry
+    report["bound_tradeoff"] = bound_tradeoff()
     if REFERENCE_ROWS.is_file() and BOUNDS[2].is_file():
         report["reference_case"] = reference_case(read_rows(REFERENCE_ROWS),
                                                   json.loads(BOUNDS[2].read_text())["records"],
@@ -227,7 +251,11 @@ def _n(x: float, spec: str = ".3g") -> str:
 def rung_table(entry: Mapping[str, Any]) -> str:
     rows = []
     for rung in RUNGS:
-        cells = [rung]
+        misses = {v: len(entry["valves"].get(v, {}).get("rungs", {}).get(rung, {}).get(
+            "below_an_evaluated_policy_on", [])) for v in VALVES}
+        note = "; ".join(f"{v.upper()}: below an evaluated policy on {n} conditions, not converged there"
+                         for v, n in misses.items() if n)
+        cells = [rung + (f" ({note})" if note else "")]
         for v in VALVES:
             r = entry["valves"].get(v, {}).get("rungs", {}).get(rung)
             cells += ([_n(r["mean_iae"], ".3e"), _n(r["mean_efficiency"], ".4f"), _n(r["mean_return"], ".4f")]
@@ -311,6 +339,65 @@ def bound_section(units: int) -> str:
                            "wall s"], rows) + "\n"
 
 
+def bound_tradeoff() -> dict[str, list[dict[str, Any]]]:
+    """The bound's own efficiency-against-IAE trade-off (valve commands): per valve and energy weight, the means
+    over the trade-off's conditions (bound_tradeoff.json, and bound_n2.json for the env's own weight)."""
+    if not TRADEOFF.is_file():
+        return {}
+    records = list(json.loads(TRADEOFF.read_text())["records"])
+    conditions = sorted({_key(r) for r in records})
+    if BOUNDS[2].is_file():
+        records += [r for r in json.loads(BOUNDS[2].read_text())["records"]
+                    if r["class"] == "valve" and _key(r) in set(conditions)]
+    out: dict[str, list[dict[str, Any]]] = {}
+    for v in VALVES:
+        for w in sorted({float(r["reward_energy"]) for r in records if r["valve"] == v}):
+            pick = [r for r in records if r["valve"] == v and abs(float(r["reward_energy"]) - w) <= 1e-12
+                    and r["class"] == "valve"]
+            if {_key(r) for r in pick} != set(conditions):
+                continue
+            # each other weight's bound sequence scored at this weight (its supply energy from its own return):
+            # a bound below one of them on a condition has not converged there
+            beaten, largest_gain = 0, 0.0
+            for r in pick:
+                gain = 0.0
+                for other in records:
+                    w2 = float(other["reward_energy"])
+                    if other["valve"] != v or other["class"] != "valve" or _key(other) != _key(r) or w2 <= 0:
+                        continue
+                    energy = -(float(other["return"]) + 100.0 * float(other["iae"])) / w2
+                    gain = max(gain, -(100.0 * float(other["iae"]) + w * energy) - float(r["return"]))
+                if gain > 1e-9:
+                    beaten += 1
+                    largest_gain = max(largest_gain, gain)
+            out.setdefault(v, []).append({
+                "energy_weight": w, "conditions": [list(c) for c in conditions],
+                "conditions_beaten_by_another_weights_sequence": beaten,
+                "largest_gain_from_another_weights_sequence": largest_gain,
+                "mean_iae": float(np.mean([r["iae"] for r in pick])),
+                "mean_efficiency": float(np.mean([r["efficiency"] for r in pick])),
+                "mean_return": float(np.mean([r["return"] for r in pick]))})
+    return out
+
+
+def tradeoff_section(tradeoff: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
+    rows = [[v.upper(), f"{t['energy_weight']:g}", f"{t['mean_iae']:.3e}", f"{t['mean_efficiency']:.4f}",
+             f"{t['mean_return']:.4f}", str(t["conditions_beaten_by_another_weights_sequence"]),
+             f"{t['largest_gain_from_another_weights_sequence']:.4f}"]
+            for v, ts in tradeoff.items() for t in ts]
+    conds = next(iter(tradeoff.values()))[0]["conditions"] if tradeoff else []
+    where = ", ".join(f"{a:g}/{b:g}" for a, b in conds)
+    return (f"On {len(conds)} conditions ({where}), the bound on the valve commands for each weight of the energy "
+            "term (the return at that weight):\n\n"
+            + markdown_table(["valve", "energy weight (per J)", "mean IAE (rad s)", "mean efficiency",
+                              "mean return at that weight",
+                              "conditions where another weight's sequence scores better at this weight "
+                              "(not converged)", "largest such gain in return"], rows)
+            + "\n\nThe energy term is a near-constant floor under the return: the bound's efficiency hardly moves "
+            "with its weight, and where another weight's sequence beats a bound at its own weight, the optimizer "
+            "had not converged there (a lower bound on the true trade-off).\n")
+
+
 def summary_markdown(report: Mapping[str, Any]) -> str:
     lines = ["# Yardsticks: ORV against MVS at every rung, learned groups against the bound\n",
              f"Generated by `{COMMAND}` from the result files; every number is in `yardsticks.json`.\n"]
@@ -330,6 +417,9 @@ def summary_markdown(report: Mapping[str, Any]) -> str:
         lines.append(table_section(table_reports(int(units))))
         lines.append("### The bound's convergence (every condition of its file, the reference case included)\n")
         lines.append(bound_section(int(units)))
+    if report.get("bound_tradeoff"):
+        lines.append("## The bound's own trade-off of efficiency against tracking\n")
+        lines.append(tradeoff_section(report["bound_tradeoff"]))
     return "\n".join(lines)
 
 
@@ -356,6 +446,10 @@ def learned_sentences(entry: Mapping[str, Any]) -> list[str]:
                  "condition, 95 % CI)")
         if p:
             words += f", and beats the per-condition best k_th with probability {p['point']:.2f}"
+        groups = {n: x["iqm"]["point"] for n, x in ref["groups"].items() if x["kind"] == "learned"}
+        beat = sorted(n for n, point in groups.items() if point > 0)
+        words += (". No learned group beats the per-task table (every group's IQM of the gap closed from it is "
+                  "at or below 0)" if not beat else f". The groups above the per-task table: {', '.join(beat)}")
         out.append(words + ".")
     return out
 

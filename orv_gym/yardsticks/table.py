@@ -12,7 +12,7 @@ Why curves and not a k_th per grid point: the objective against k_th is
 piecewise flat with cliffs (a 0.04 step can cost 40x), and the cliffs move with
 the task. Interpolating the best k_th of the corners lands on the wrong side of
 a cliff. Combining the corners' whole curves and taking the k_th that is good
-for all of them stays on the safe side. The schemes (:data:`SCHEMES`):
+for all of them stays on the safe side. The schemes (``SCHEMES``):
 
 * ``nearest``: the nearest tuning point's best k_th;
 * ``mean``: the bilinear mean of the corners' objective curves;
