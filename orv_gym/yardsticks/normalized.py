@@ -31,6 +31,7 @@ from typing import Any
 
 from ..envs.config import RewardWeights
 from ..evaluation.formatting import markdown_table
+from ..evaluation.row_values import condition_key
 from ..result_rows import is_default_baseline
 from .scores import ScoreMatrix, aggregate_scores, best_global_kth, score_matrix
 
@@ -41,9 +42,6 @@ DEFAULT_WEIGHTS = RewardWeights()  # the benchmark's objective: the default env'
 # the experiments whose rows are the nominal plant on the grid: the grid itself and the frontier's k_th sweep
 NOMINAL_EXPERIMENTS = ("grid", "frontier")
 
-
-def _key(r: Mapping[str, Any]) -> Condition:
-    return float(r["dtheta_deg"]), float(r["mass_kg"])
 
 
 def row_return(r: Mapping[str, Any], weights: RewardWeights = DEFAULT_WEIGHTS) -> float:
@@ -71,13 +69,13 @@ def tie_rounded(value: float) -> float:
 def bound_returns(records: Sequence[Mapping[str, Any]], valve: str, units: int, klass: str = "valve",
                   reward_energy: float = 1e-3) -> dict[Condition, float]:
     """{condition: the bound's return} of one valve, bundle size and class at the env's energy weight."""
-    return {_key(r): tie_rounded(r["return"]) for r in records
+    return {condition_key(r): tie_rounded(r["return"]) for r in records
             if r["valve"] == valve and int(r["units"]) == int(units) and r["class"] == klass
             and abs(float(r["reward_energy"]) - reward_energy) <= 1e-12}
 
 
 def returns_of(rows: Sequence[Mapping[str, Any]], policy: str, valve: str) -> dict[Condition, float]:
-    return {_key(r): row_return(r) for r in rows
+    return {condition_key(r): row_return(r) for r in rows
             if r["policy"] == policy and r["valve"] == valve and r.get("experiment", "grid") == "grid"}
 
 
@@ -87,7 +85,7 @@ def global_kth_returns(rows: Sequence[Mapping[str, Any]], valve: str,
     by_kth: dict[float, dict[Condition, float]] = {}
     for r in rows:
         if r["valve"] == valve and is_default_baseline(dict(r)) and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS:
-            by_kth.setdefault(float(r["kth"]), {})[_key(r)] = row_return(r)
+            by_kth.setdefault(float(r["kth"]), {})[condition_key(r)] = row_return(r)
     wanted = set(conditions)
     complete = {k: {c: v for c, v in ret.items() if c in wanted} for k, ret in by_kth.items() if wanted <= set(ret)}
     if not complete:
@@ -146,11 +144,11 @@ def _per_condition_best(rows: Sequence[Mapping[str, Any]], valve: str,
     best: dict[Condition, float] = {}
     for r in rows:
         if r["valve"] == valve and is_default_baseline(dict(r)) and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS:
-            c = _key(r)
+            c = condition_key(r)
             best[c] = max(best.get(c, float("-inf")), row_return(r))
     for r in rows:  # the table is a constant k_th per condition too
         if r["valve"] == valve and r["kind"] == TABLE_KIND and r.get("experiment", "grid") == "grid":
-            c = _key(r)
+            c = condition_key(r)
             best[c] = max(best.get(c, float("-inf")), row_return(r))
     return {c: best[c] for c in conditions}
 

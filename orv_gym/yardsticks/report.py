@@ -38,6 +38,7 @@ import numpy as np
 from ..atomic_files import atomic_write_text, save_figure
 from ..evaluation.formatting import markdown_table
 from ..evaluation.over_seeds import group_of
+from ..evaluation.row_values import condition_key
 from ..result_rows import is_default_baseline
 from ..sweeps.stats import iqm
 from .normalized import (
@@ -77,13 +78,10 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def _key(r: Mapping[str, Any]) -> Condition:
-    return float(r["dtheta_deg"]), float(r["mass_kg"])
-
 
 def _metrics(rows: Sequence[Mapping[str, Any]], predicate, conditions: Sequence[Condition]) -> dict[str, float]:
     """Mean return, IAE and efficiency of the rows matching ``predicate`` on ``conditions`` (one row each)."""
-    by_c = {_key(r): r for r in rows if predicate(r)}
+    by_c = {condition_key(r): r for r in rows if predicate(r)}
     missing = [c for c in conditions if c not in by_c]
     if missing:
         raise ValueError(f"rows missing for conditions {missing[:3]}")
@@ -105,7 +103,8 @@ def seed_groups_of(rows: Sequence[Mapping[str, Any]], valve: str) -> dict[str, d
 
 def _bound_metrics(records: Sequence[Mapping[str, Any]], valve: str, units: int, klass: str,
                    conditions: Sequence[Condition]) -> dict[str, float] | None:
-    by_c = {_key(r): r for r in records if r["valve"] == valve and int(r["units"]) == units and r["class"] == klass
+    by_c = {condition_key(r): r for r in records
+            if r["valve"] == valve and int(r["units"]) == units and r["class"] == klass
             and abs(float(r["reward_energy"]) - 1e-3) <= 1e-12}
     if not all(c in by_c for c in conditions):
         return None
@@ -136,7 +135,7 @@ def rungs(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]
     for r in rows:
         if r["valve"] == valve and r.get("experiment", "grid") in NOMINAL_EXPERIMENTS and (
                 is_default_baseline(dict(r)) or r["kind"] == "table"):
-            c = _key(r)
+            c = condition_key(r)
             if c not in best or row_return(r) > row_return(best[c]):
                 best[c] = r
     out[RUNGS[4]] = _metrics(list(best.values()), lambda r: True, conditions)
@@ -168,7 +167,7 @@ def _bound_misses(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[s
     bound = {c: v for c, v in bound_returns(records, valve, units, klass).items() if c in set(conditions)}
     misses = set()
     for r in rows:
-        c = _key(r)
+        c = condition_key(r)
         if r["valve"] != valve or c not in bound or r.get("experiment", "grid") not in NOMINAL_EXPERIMENTS:
             continue
         if klass == "kth" and not (r.get("action_mode") == "threshold"
@@ -199,7 +198,7 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
         records = json.loads(bound_path.read_text())["records"] if bound_path.is_file() else []
         over_seeds = json.loads((rows_path.parent / "over_seeds.json").read_text())
         study = _reference_kths(over_seeds)
-        conditions = sorted({_key(r) for r in rows if r["experiment"] == "grid"})
+        conditions = sorted({condition_key(r) for r in rows if r["experiment"] == "grid"})
         entry: dict[str, Any] = {"conditions": [list(c) for c in conditions], "valves": {}}
         for valve in VALVES:
             if valve not in study:
@@ -345,16 +344,16 @@ def bound_tradeoff() -> dict[str, list[dict[str, Any]]]:
     if not TRADEOFF.is_file():
         return {}
     records = list(json.loads(TRADEOFF.read_text())["records"])
-    conditions = sorted({_key(r) for r in records})
+    conditions = sorted({condition_key(r) for r in records})
     if BOUNDS[2].is_file():
         records += [r for r in json.loads(BOUNDS[2].read_text())["records"]
-                    if r["class"] == "valve" and _key(r) in set(conditions)]
+                    if r["class"] == "valve" and condition_key(r) in set(conditions)]
     out: dict[str, list[dict[str, Any]]] = {}
     for v in VALVES:
         for w in sorted({float(r["reward_energy"]) for r in records if r["valve"] == v}):
             pick = [r for r in records if r["valve"] == v and abs(float(r["reward_energy"]) - w) <= 1e-12
                     and r["class"] == "valve"]
-            if {_key(r) for r in pick} != set(conditions):
+            if {condition_key(r) for r in pick} != set(conditions):
                 continue
             # each other weight's bound sequence scored at this weight (its supply energy from its own return):
             # a bound below one of them on a condition has not converged there
@@ -363,7 +362,8 @@ def bound_tradeoff() -> dict[str, list[dict[str, Any]]]:
                 gain = 0.0
                 for other in records:
                     w2 = float(other["reward_energy"])
-                    if other["valve"] != v or other["class"] != "valve" or _key(other) != _key(r) or w2 <= 0:
+                    if (other["valve"] != v or other["class"] != "valve" or w2 <= 0
+                            or condition_key(other) != condition_key(r)):
                         continue
                     energy = -(float(other["return"]) + 100.0 * float(other["iae"])) / w2
                     gain = max(gain, -(100.0 * float(other["iae"]) + w * energy) - float(r["return"]))

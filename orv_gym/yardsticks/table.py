@@ -262,7 +262,7 @@ def choose_from_curves(J: np.ndarray, corners: Sequence[tuple[int, int, float]],
 
 
 def _nearest(axes: tuple[np.ndarray, np.ndarray], task: tuple[float, float]) -> tuple[int, int]:
-    """The nearest tuning point, each axis scaled by its grid spacing."""
+    """The nearest tuning point, axis by axis (lowest index on a tie)."""
     out = []
     for axis, v in zip(axes, task):
         axis = np.asarray(axis, dtype=float)
