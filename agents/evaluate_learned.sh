@@ -6,6 +6,9 @@
 #    on the held-out test grid, against the best fixed k_th of each
 #    valve and against the baseline's k_th frontier -> docs/results/learned/ (results.csv, summary.md,
 #    over_seeds.json, frontier.json, frontier_<valve>.png, learning_curves.png, ...)
+# 1b. generalization: the residual-on-the-table groups and the previous best on the generalization draw (48 tasks drawn with seed 2602, masses up to
+#    10 % beyond the range included; docs/results/yardsticks/conditions_generalization_n2.json), scored against
+#    its own bound (bound_gen_n2.json) -> docs/results/learned/generalization/
 # 2. reference: the reference case, the best baseline and the median seed -> docs/results/learned/reference_<valve>/
 # 3. units3: bundles of three: the same on the bundle's test grid -> docs/results/learned/units3/
 # 4. robustness: the best baselines, the median seeds and the robust schedules on every fault scenario and on
@@ -24,7 +27,7 @@ KO=$(best_kth orv)
 KM=$(best_kth mvs)
 refs=(--reference-kth "orv=$KO" "mvs=$KM")
 parts=("$@")
-[ ${#parts[@]} -gt 0 ] || parts=(test reference units3 robustness)
+[ ${#parts[@]} -gt 0 ] || parts=(test generalization reference units3 robustness)
 wants() { [[ " ${parts[*]} " == *" $1 "* ]]; }
 
 # the per-task k_th table (docs/results/yardsticks/kth_table_<valve>_n<units>.npz, benchmarks/kth_table.py) and its
@@ -36,17 +39,30 @@ print(",".join(["baseline:kth=table"] + [f"baseline:kth=table,weight={w:g}" for 
                                          if abs(w - t.reward_energy) > 1e-15]))' "$1"
 }
 # the per-task bound (benchmarks/bound.py): the normalized scores in over_seeds.json (evaluate.py --bound)
-bound_of() { local f="docs/results/yardsticks/bound_n$1.json"; [ -f "$f" ] && echo "--bound $f" || true; }
+bound_of() { local f="docs/results/yardsticks/bound_$1.json"; [ -f "$f" ] && echo "--bound $f" || true; }
+# the learned groups of two muscles scored on the test grid and the generalization draw
+GROUPS2="orv_residual_table mvs_residual_table orv_threshold mvs_threshold orv_threshold_absolute mvs_threshold_normalized
+         orv_residual mvs_residual orv_direct mvs_direct"
+GROUPS3="orv_residual_table_units3 mvs_residual_table_units3 orv_threshold_units3 mvs_threshold_units3"
+policies_of() {  # units, groups
+  local p="baseline:kth=$KO,baseline:kth=$KM,$(table_family "$1")"
+  for group in $2; do p+=",$M/$group"; done
+  echo "$p"
+}
 
 if wants test; then
-  policies="baseline:kth=$KO,baseline:kth=$KM,$(table_family 2)"
-  for group in orv_threshold mvs_threshold orv_threshold_absolute mvs_threshold_normalized orv_residual mvs_residual \
-               orv_direct mvs_direct; do
-    policies+=",$M/$group"
-  done
   # shellcheck disable=SC2046
-  python evaluate.py --policies "$policies" --grid test "${refs[@]}" --frontier $(bound_of 2) --plots --no-progress \
-    --workers 2 --out docs/results/learned
+  python evaluate.py --policies "$(policies_of 2 "$GROUPS2")" --grid test "${refs[@]}" --frontier $(bound_of n2) \
+    --plots --no-progress --workers 2 --out docs/results/learned
+fi
+if wants generalization; then
+  # the new groups and the previous best of each valve; a coarser k_th sweep for the global k_th (0.4..1 by 0.05
+  # with 0.99, 0.3 and 0.2: the table's range and beyond) to keep the 48 tasks at about 15 minutes
+  # shellcheck disable=SC2046
+  python evaluate.py --policies "$(policies_of 2 "orv_residual_table mvs_residual_table orv_threshold_absolute mvs_threshold")" \
+    --conditions docs/results/yardsticks/conditions_generalization_n2.json "${refs[@]}" \
+    --frontier-kth 0.4:1:0.05,0.99,0.3,0.2 $(bound_of gen_n2) --no-progress --workers 2 \
+    --out docs/results/learned/generalization
 fi
 
 # the median seed of each group, from the test grid's statistics
@@ -62,9 +78,10 @@ fi
 
 if wants units3; then
   # shellcheck disable=SC2046
-  python evaluate.py --units 3 --policies "baseline:kth=$KO,baseline:kth=$KM,$(table_family 3),$M/orv_threshold_units3,$M/mvs_threshold_units3" \
-    --grid test_units3 "${refs[@]}" --frontier $(bound_of 3) --plots --no-progress --workers 2 --out docs/results/learned/units3
+  python evaluate.py --units 3 --policies "$(policies_of 3 "$GROUPS3")" --grid test_units3 "${refs[@]}" --frontier \
+    $(bound_of n3) --plots --no-progress --workers 2 --out docs/results/learned/units3
 fi
+
 
 if wants robustness; then
   python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,$(median orv_threshold),$(median mvs_threshold),$M/orv_threshold_robust,$M/mvs_threshold_robust" \

@@ -38,6 +38,13 @@ python train.py "${common[@]}" --seeds 0-4 --out "runs/${valve}_threshold"
 # before the ORV's reward normalization: agents/ppo_absolute_reward.yml is ppo.yml without the ORV entry.
 python train.py "${common[@]}" --seeds 0-2 --env-kwargs '{"units": 3, "mass_kg": [1.7, 3.4]}' \
   --hyperparams agents/ppo_absolute_reward.yml --out "runs/${valve}_threshold_units3"
+# the residual on the table (agents/ppo_residual_table.yml: a valve-command residual on the baseline with
+# the per-task table's k_th, kth=table), 500 000 steps, 5 seeds, for two and for three muscles: the
+# results' best learned policies (docs/learned-control.md). About 5-6 min of one core per seed.
+residual_table=(--hyperparams agents/ppo_residual_table.yml)
+python train.py "${common[@]}" "${residual_table[@]}" --seeds 0-4 --out "runs/${valve}_residual_table"
+python train.py "${common[@]}" "${residual_table[@]}" --seeds 0-4 --env-kwargs '{"units": 3, "mass_kg": [1.7, 3.4]}' \
+  --out "runs/${valve}_residual_table_units3"
 [ "${2:-}" = all ] || exit 0
 # residual on the best fixed k_th, and direct (no baseline), 200 000 steps, 3 seeds each, with the absolute
 # tracking reward on both valves: the normalized one made the ORV's residual policy worse (validation IAE

@@ -3,6 +3,7 @@
     python benchmarks/bound.py --part n2          # reference case + the 20 test conditions, both valves, n = 2
     python benchmarks/bound.py --part tradeoff    # the bound's own efficiency-against-IAE trade-off (class valve)
     python benchmarks/bound.py --part n3          # reference case + test_units3, both valves, n = 3
+    python benchmarks/bound.py --part gen_n2 --evaluations 600   # the generalization draw (class valve only)
     python benchmarks/bound.py --part n2 --policies baseline:kth=table   # extra candidates (evaluate.py's specs)
     python benchmarks/bound.py --part check --of n2 --policies baseline:kth=table   # policies against the bounds
     python benchmarks/bound.py --part report      # -> bound_summary.md from the parts' JSON files
@@ -54,6 +55,7 @@ KTH_SWEEP = tuple(float(k) for k in np.round(np.arange(0.30, 1.0 + 1e-9, 0.01), 
 # the trade-off's energy weights, as multiples of the env's default 1e-3 per J (x1 is the n2 part's own run)
 TRADEOFF_FACTORS = (0.0, 3.0, 10.0)
 TRADEOFF_CONDITIONS = ((22.0, 1.5), (27.0, 2.1), (38.0, 1.7), (44.0, 1.9))
+GENERALIZATION_PARTS = ("gen_n2", "gen_n3")  # the generalization draws of n = 2 and 3 (valve class only)
 # sigma0 of the valve class in volts: the return is steep in the valve command (tens of mV change the
 # recruitment), so the residual starts in mV (a trial on the reference case: 6 mV improved by 33 %, 60 mV
 # by nothing in 300 evaluations on the ORV; 10 mV by 38 %, 100 mV by nothing on the MVS)
@@ -80,6 +82,10 @@ class Job:
 
 def conditions_of(part: str) -> list[Condition]:
     ref = Condition(*REFERENCE_CONDITION)
+    if part in GENERALIZATION_PARTS:  # the generalization draw of the tables (benchmarks/condition_sets.py)
+        from orv_gym.evaluation.conditions import read_conditions_file
+
+        return read_conditions_file(OUT / f"conditions_generalization_{part.split('_')[1]}.json")
     if part == "n3":
         return [ref] + [Condition(r, m) for r in TEST_RISES_DEG for m in UNITS3_TEST_MASSES_KG]
     if part == "tradeoff":
@@ -329,7 +335,7 @@ def report(out_dir: Path) -> Path:
     lines = ["# The per-task bound (benchmarks/bound.py)", "",
              "Generated from the bound_*.json files beside it. Return: the env's episode return at 1 ms on the "
              "nominal plant (higher is better); gap: bound return - best candidate policy's return.", ""]
-    for part in ("n2", "n3", "tradeoff"):
+    for part in ("n2", "n3", "tradeoff", *GENERALIZATION_PARTS):
         path = out_dir / f"bound_{part}.json"
         if not path.is_file():
             lines += [f"## {part}: not run", ""]
@@ -365,7 +371,8 @@ def report(out_dir: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=("n2", "tradeoff", "n3", "check", "report"), required=True)
+    ap.add_argument("--part", choices=("n2", "tradeoff", "n3", *GENERALIZATION_PARTS, "check", "report"),
+                    required=True)
     ap.add_argument("--of", default="n2", help="--part check: the finished part whose bounds to check")
     ap.add_argument("--valves", default="orv,mvs")
     ap.add_argument("--evaluations", type=int, default=1200, help="roll-outs per (condition, class)")
@@ -385,7 +392,7 @@ def main(argv: list[str] | None = None) -> None:
     valves = [v.strip() for v in args.valves.split(",") if v.strip()]
     for v in valves:
         B.check_valve(v)
-    units = 3 if args.part == "n3" else 2
+    units = 3 if args.part in ("n3", "gen_n3") else 2
     conditions = conditions_of(args.part)
     if args.conditions:
         wanted = {tuple(float(x) for x in t.split(":")) for t in args.conditions.split(",")}
@@ -393,6 +400,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.part == "tradeoff":
         weights = [(f * B.DEFAULT_REWARD_ENERGY, f"e{f:g}x") for f in TRADEOFF_FACTORS]
         classes: tuple[str, ...] = ("valve",)
+    elif args.part in GENERALIZATION_PARTS:  # the valve-command bound only: the one every controller is scored on
+        weights = [(B.DEFAULT_REWARD_ENERGY, "")]
+        classes = ("valve",)
     else:
         weights = [(B.DEFAULT_REWARD_ENERGY, "")]
         classes = B.CLASSES

@@ -59,7 +59,7 @@ BAD_VALUES = [
     ("hold_s", math.inf, r"hold_s.*inf"),
     ("hold_s", True, r"hold_s.*True"),
     ("rise_placement", "somewhere", r"rise_placement must be one of.*'somewhere'"),
-    ("kth", 1.5, r"kth must be in \(0, 1\], got 1.5"),
+    ("kth", 1.5, r"kth must be in \(0, 1\] or 'table', got 1.5"),
     ("kth", 0.0, r"kth.*0.0"),
     ("kth", "x", r"kth.*'x'"),
     ("controller", "pid", r"controller.*'pid'"),
@@ -185,6 +185,7 @@ def test_every_value_is_stored_in_one_form():
 ROUND_TRIPS = [
     {},
     {"version": "v0", "action_mode": "residual", "agent_dt": 0.005, "kth": 0.8, "controller": "study"},
+    {"action_mode": "residual", "kth": "table", "units": 3, "mass_kg": (1.7, 3.4)},
     {"units": 3, "faults": "payload_step", "obs_noise": {"pressure_pa": 5e3},
      "randomize": {"bulk_modulus": (0.8, 1.2)}},
     {"dtheta_deg": 30, "mass_kg": 1.5, "period_s": (0.3, 0.5), "hold_s": 0.1, "preview_s": [0.01, 0.03],

@@ -303,3 +303,20 @@ def test_the_report_helpers_format_one_way():
     assert condition_key(rows[0]) == condition_key(rows[1]) == (20.0, 2.2)
     assert row_conditions_float(rows) == [(5.0, 1.0), (20.0, 2.2)]
     assert number("0.25") == 0.25 and all(np.isnan(number(v)) for v in (None, "", "n/a"))
+
+
+def test_a_conditions_file_is_read_in_order_and_bad_ones_are_named(tmp_path):
+    from orv_gym.evaluation import EvaluationError, read_conditions_file
+
+    good = tmp_path / "set.json"
+    good.write_text(json.dumps({"conditions": [[30.5, 1.2], [22.0, 2.3], [30.5, 1.2]]}))
+    got = read_conditions_file(good)
+    assert [(c.dtheta_deg, c.mass_kg) for c in got] == [(30.5, 1.2), (22.0, 2.3)]  # the repeat dropped
+    shipped = read_conditions_file(REPO / "docs/results/yardsticks/conditions_generalization_n2.json")
+    assert len(shipped) == 48
+    with pytest.raises(EvaluationError, match="no such conditions file"):
+        read_conditions_file(tmp_path / "missing.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([[30.0, -1.0]]))
+    with pytest.raises(EvaluationError, match=r"each condition must be \[dtheta_deg, mass_kg\].*-1.0"):
+        read_conditions_file(bad)

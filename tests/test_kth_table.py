@@ -223,3 +223,45 @@ def test_a_table_of_the_other_valve_is_refused(capsys):
         main(["--policies", f"baseline:kth=table,table={shipped_table_path('mvs')}", "--valves", "orv",
               "--dtheta", "27", "--mass", "1.9", "--no-progress", "--out", "/tmp/orv_gym_never_written"])
     assert "tuned on the MVS, not the ORV" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- the env's kth="table" baseline
+def _episode_return(env, policy=None, options=None) -> float:
+    obs, _ = env.reset(seed=0, options=options)
+    total, done = 0.0, False
+    while not done:
+        action = policy.predict(obs)[0] if policy is not None else np.zeros(env.action_space.shape, np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += reward
+        done = terminated or truncated
+    return total
+
+
+@pytest.mark.parametrize("valve", ["orv", "mvs"])
+def test_residual_on_the_table_with_a_zero_action_is_the_table(valve):
+    """kth="table": the baseline under a residual policy takes the table's k_th, so a zero action runs the table."""
+    name = "ORVArm" if valve == "orv" else "MVSArm"
+    options = {"dtheta_deg": 33.0, "mass_kg": 1.7}
+    residual = gym.make(f"orv_gym/{name}-v1", action_mode="residual", kth="table", agent_dt=0.005)
+    threshold = gym.make(f"orv_gym/{name}-v1", action_mode="threshold", agent_dt=0.005)
+    table = KthTablePolicy.from_env(threshold)
+    assert _episode_return(residual, options=options) == _episode_return(threshold, table, options)
+    assert residual.unwrapped.episode_kth == table.kth_for(33.0, 1.7)
+    assert residual.action_space.env_settings["kth"] == "table"
+
+
+def test_kth_table_needs_the_residual_mode_and_a_known_word():
+    with pytest.raises(ValueError, match="kth='table' needs action_mode='residual', got 'threshold'"):
+        gym.make("orv_gym/ORVArm-v1", action_mode="threshold", kth="table")
+    with pytest.raises(ValueError, match="kth must be in \\(0, 1\\] or 'table', got 'tabel'"):
+        gym.make("orv_gym/ORVArm-v1", action_mode="residual", kth="tabel")
+
+
+def test_kth_table_is_drawn_per_episode_in_the_batched_env():
+    """Each sub-env of the batched env picks its own episode's k_th from the table."""
+    vec = gym.make_vec("orv_gym/MVSArm-v1", num_envs=3, action_mode="residual", kth="table", agent_dt=0.005)
+    _, info = vec.reset(seed=4)
+    table = KthTable.load(shipped_table_path("mvs", 2))
+    expected = [table.choose(r, m) for r, m in zip(info["task_dtheta_deg"], info["task_mass_kg"])]
+    np.testing.assert_array_equal(info["kth"], expected)
+    vec.close()

@@ -75,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "for bundles of three (--units 3; orv_gym.tasks)")
     p.add_argument("--dtheta", type=_number_list, nargs="+", metavar="DEG", help="rises (replace the grid's)")
     p.add_argument("--mass", type=_number_list, nargs="+", metavar="KG", help="tip masses (replace the grid's)")
+    p.add_argument("--conditions", type=Path, metavar="JSON",
+                   help="a file of (rise, mass) pairs, [[deg, kg], ...] or {\"conditions\": [...]}, evaluated "
+                        "instead of a grid (e.g. the generalization draw, "
+                        "docs/results/yardsticks/conditions_generalization_n2.json)")
     p.add_argument("--kth", type=_number_list, nargs="+", metavar="K",
                    help="k_th values for the baseline (each in (0, 1]); with --study paper default: the study's sweep")
     p.add_argument("--reference-kth", nargs="+", metavar="VALVE=K", default=None,
@@ -313,8 +317,11 @@ def read_request(parser: argparse.ArgumentParser, args: argparse.Namespace,
     if bad or not valves:
         parser.error(f"--valves: expected a comma list of {', '.join(evaluation.VALVES)}, got {args.valves!r}")
     valves = list(dict.fromkeys(valves))
+    if args.conditions is not None and (args.dtheta or args.mass):
+        parser.error("--conditions replaces the grid: give it without --dtheta / --mass")
     try:
-        conditions = evaluation.make_grid(args.grid, _flat(args.dtheta), _flat(args.mass))
+        conditions = (evaluation.read_conditions_file(args.conditions) if args.conditions is not None
+                      else evaluation.make_grid(args.grid, _flat(args.dtheta), _flat(args.mass)))
     except evaluation.EvaluationError as exc:
         parser.error(str(exc))
     out = Path(args.out)

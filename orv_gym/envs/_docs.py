@@ -106,6 +106,9 @@ COMMON = """
       `rise_placement` ("start_at_-20"; v0: "end_at_0"): where each rise starts or ends.
       `reset(options={"dtheta_deg": ..., "mass_kg": ..., "period_s": ...})` fixes them for one episode.
     * `kth` (1.0): the baseline's priming threshold (residual mode; initial value in threshold mode).
+      `kth="table"` (residual mode only): each episode's threshold is the shipped per-task table's pick
+      for its task (`docs/results/yardsticks/kth_table_<valve>_n<units>.npz`, `orv_gym.yardsticks.table`),
+      so a zero action is the table; `env.unwrapped.episode_kth` is the episode's threshold.
     * `controller` ("corrected" | "study"): the baseline law under the residual and threshold
       modes and `BaselinePolicy`: the corrected law (default; docs/model.md, section 7) or the
       study's printed law unchanged.

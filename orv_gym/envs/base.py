@@ -20,7 +20,7 @@ from ..versions import VERSIONS
 from . import kernel as K
 from .buffers import StepBuffers, check_actions, info_template, step_info
 from .config import DEFAULT_PREVIEW_S as DEFAULT_PREVIEW_S  # read from here by older code; lives with the config
-from .config import DEFAULT_RENDER_FPS, RENDER_MODES, EnvConfig
+from .config import DEFAULT_RENDER_FPS, KTH_FROM_TABLE, RENDER_MODES, EnvConfig
 from .faults import BURST_PORTS
 from .info import RANDOMIZABLE, episode_info
 from .observation import ObservationLayout
@@ -90,7 +90,21 @@ class MuscleArmEnv(gym.Env):
         self.observation_space = spaces.Box(obs_lo, obs_hi, dtype=np.float32)
         self.max_episode_seconds = self.period_range[1] + self.hold_s
         self._max_agent_steps = int(math.ceil(round(self.max_episode_seconds / self.agent_dt, 6)))
+        self._kth_table = self._load_kth_table() if self.kth == KTH_FROM_TABLE else None
         self._allocate_run_time_state()
+
+    def _load_kth_table(self):
+        """The shipped per-task k_th table of this valve and bundle size (``kth="table"``); refuses a mismatch."""
+        from ..yardsticks.table import KthTable, shipped_table_path  # the table module imports the envs
+
+        table = KthTable.load(shipped_table_path(self.valve_type, self.n_units))
+        table.check_for(self.valve_type, self.n_units, self.version.name)
+        return table
+
+    @property
+    def episode_kth(self) -> float:
+        """The baseline's priming threshold of the current episode (``kth``, or the table's pick for the task)."""
+        return float(self._episode_kth)
 
     def _allocate_run_time_state(self) -> None:
         """The run-time buffers (allocated once, one float64 block; reset fills them) and the episode's state."""
@@ -110,6 +124,7 @@ class MuscleArmEnv(gym.Env):
                                    + [self.obs_noise["pressure_pa"]] * self.n_units)
         self._k = 0
         self._steps = 0
+        self._episode_kth = self.kth if isinstance(self.kth, float) else math.nan
         self._needs_reset = True
         self._done = False
         self._renderer = None
@@ -153,8 +168,10 @@ class MuscleArmEnv(gym.Env):
         self._arm_faults(plant, fault_draws)
         self._scale[:] = error_scale(self._p_plant, self.solver.tolerance, self.solver.method)
         self._h_first[0] = np.inf
+        # kth="table": the per-task table's k_th for this task (its own objective, the env's default weights)
+        self._episode_kth = kth = self.kth if self._kth_table is None else self._kth_table.choose(rise, mass)
         self._controller = BaselineController(
-            model, self.version.baseline_settings(self.kth, self.controller), self.control_dt,
+            model, self.version.baseline_settings(kth, self.controller), self.control_dt,
             task.initial_angle_rad, task.rise_rad, period,
         )
         if self._skip:

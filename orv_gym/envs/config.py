@@ -36,6 +36,7 @@ RENDER_MODES = ["rgb_array", "human"]  # a list, as Gymnasium's ``metadata["rend
 NOISE_KEYS = ("angle_rad", "pressure_pa")
 DEFAULT_PREVIEW_S = (0.01, 0.02, 0.05, 0.1)
 DEFAULT_RENDER_FPS = 50  # frames (one per agent step) per second of video: 20 x slowed at agent_dt = 1 ms
+KTH_FROM_TABLE = "table"  # kth=: each episode's k_th from the shipped per-task table (residual mode)
 MIN_PERIOD_CONTROL_STEPS = 10  # the shortest rise period, in control periods
 # the presets an env may use: "bench" is the simulator benchmark's plant, not a task's
 ENV_PRESETS = sorted(name for name in PRESETS if name != "bench")
@@ -101,7 +102,7 @@ class EnvConfig:
     period_s: float | Sequence[float] = 0.5
     hold_s: float = 0.0
     rise_placement: str | None = None
-    kth: float = 1.0
+    kth: float | str = 1.0
     controller: str = "corrected"
     action_mode: str = "direct"
     residual_scale_v: float = 2.0
@@ -233,9 +234,15 @@ class EnvConfig:
             raise ValueError(f"period_s must be at least {MIN_PERIOD_CONTROL_STEPS} control periods, got {period_s!r}")
 
     def _check_baseline_and_rewards(self) -> None:
-        if not (_is_real(self.kth) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
-            raise ValueError(f"kth must be in (0, 1], got {self.kth!r}")
-        self._set("kth", float(self.kth))
+        if self.kth == KTH_FROM_TABLE:
+            # the baseline under a residual policy takes each episode's k_th from the shipped per-task table;
+            # in threshold mode the action is k_th, and the direct mode runs no baseline
+            if self.action_mode != "residual":
+                raise ValueError(f"kth={KTH_FROM_TABLE!r} needs action_mode='residual', got {self.action_mode!r}")
+        elif not (_is_real(self.kth) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
+            raise ValueError(f"kth must be in (0, 1] or {KTH_FROM_TABLE!r}, got {self.kth!r}")
+        else:
+            self._set("kth", float(self.kth))
         if not _is_choice(self.controller, CONTROLLER_LAWS):
             raise ValueError(f"controller must be one of {CONTROLLER_LAWS}, got {self.controller!r}")
         if not (_is_real(self.residual_scale_v) and math.isfinite(self.residual_scale_v) and self.residual_scale_v > 0):

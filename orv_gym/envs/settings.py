@@ -33,12 +33,15 @@ EQUALITY_KEYS = ("action_mode", "agent_dt")  # the settings space equality (and 
 BASELINE_MODES = ("residual", "threshold")  # the modes whose actions act on top of the baseline
 
 
-def env_settings(action_mode: str, agent_dt: float, controller: str, kth: float) -> dict[str, Any]:
-    """The settings an env's policy depends on: the baseline's law and k_th only where the baseline runs."""
+def env_settings(action_mode: str, agent_dt: float, controller: str, kth: float | str) -> dict[str, Any]:
+    """The settings an env's policy depends on: the baseline's law and k_th only where the baseline runs.
+
+    ``kth`` is a number, or ``"table"`` for a baseline that takes each episode's k_th from the per-task table.
+    """
     out: dict[str, Any] = {"action_mode": str(action_mode), "agent_dt": round(float(agent_dt), 12)}
     if action_mode in BASELINE_MODES:
         out["controller"] = str(controller)
-        out["kth"] = float(kth)
+        out["kth"] = kth if isinstance(kth, str) else float(kth)
     return out
 
 

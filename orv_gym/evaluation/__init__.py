@@ -26,7 +26,7 @@ Figures are in :mod:`orv_gym.plotting`, the row helpers both use in
 from .. import VALVES
 from ..result_rows import CSV_COLUMNS
 from ..tasks import GRIDS, REFERENCE_CONDITION
-from .conditions import Condition, EvaluationError, make_grid, trajectory_condition
+from .conditions import Condition, EvaluationError, make_grid, read_conditions_file, trajectory_condition
 from .frontier import Frontier, FrontierError, FrontierPoint, frontier_rows, valve_frontiers
 from .jobs import Job, JobResult, make_jobs, run_job, run_jobs
 from .over_seeds import frontier_seed_table, group_of, seed_groups, seed_table
@@ -68,7 +68,8 @@ __all__ = [
     "check_policy", "csv_text", "episode_metrics", "experiment_section", "evaluation_env_kwargs", "faults_section",
     "group_of",
     "kth_table", "make_actor", "make_env", "make_grid", "make_jobs", "parse_policies", "parse_policy",
-    "per_condition_table", "reference_of", "rollout", "run_bench", "run_job", "run_jobs", "seed_groups",
+    "per_condition_table", "read_conditions_file", "reference_of", "rollout", "run_bench", "run_job", "run_jobs",
+    "seed_groups",
     "seed_table", "split_policy_list", "study_report", "summary_markdown", "trajectory_condition", "unique_labels",
     "write_study",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..tasks import GRIDS, STUDY_PERIOD_S, is_reference_condition
 
@@ -49,6 +50,34 @@ def make_grid(
     for r in rises:
         for m in masses:
             seen.setdefault(Condition(float(r), float(m), float(period_s)), None)
+    return list(seen)
+
+
+def read_conditions_file(path: str | Path, period_s: float = STUDY_PERIOD_S) -> list[Condition]:
+    """The (rise, mass) pairs of a JSON file: a list ``[[deg, kg], ...]`` or an object with such a ``conditions``.
+
+    For condition sets that are not a grid (a random draw of tasks, ``docs/results/yardsticks/conditions_*.json``).
+    """
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise EvaluationError(f"no such conditions file: {str(path)!r}")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise EvaluationError(f"{str(path)!r} is not a JSON file of conditions: {exc}") from None
+    pairs = data.get("conditions") if isinstance(data, dict) else data
+    if not isinstance(pairs, list) or not pairs:
+        raise EvaluationError(f"{str(path)!r}: expected a non-empty list of [dtheta_deg, mass_kg] pairs")
+    seen: dict[Condition, None] = {}
+    for pair in pairs:
+        if not (isinstance(pair, (list, tuple)) and len(pair) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                        for v in pair)):
+            raise EvaluationError(f"{str(path)!r}: each condition must be [dtheta_deg, mass_kg] (finite, > 0), "
+                                  f"got {pair!r}")
+        seen.setdefault(Condition(float(pair[0]), float(pair[1]), float(period_s)), None)
     return list(seen)
 
 

@@ -45,6 +45,15 @@ class JobResult:
     wall_s: float
 
 
+def _row_kth(spec: PolicySpec, act: Any, base: Any, condition: Condition) -> float:
+    """The row's k_th: the table's pick for the condition where k_th is chosen per task, else the spec's."""
+    if isinstance(act, TableActor):
+        return act.kth_for(condition)
+    if spec.kth_per_task:
+        return base.episode_kth  # the last roll-out was on this condition
+    return spec.row_kth
+
+
 def run_job(job: Job) -> JobResult:
     """Evaluate one (policy, valve, conditions) job; runs inside a worker process."""
     started = time.perf_counter()
@@ -59,7 +68,7 @@ def run_job(job: Job) -> JobResult:
         metrics = average_metrics([episode_metrics(ep) for ep in episodes])
         rows.append({
             "policy": job.spec.label, "kind": job.spec.kind, "valve": job.valve, "units": base.n_units,
-            "kth": act.kth_for(c) if isinstance(act, TableActor) else job.spec.row_kth,
+            "kth": _row_kth(job.spec, act, base, c),
             "controller": job.spec.row_controller, "action_mode": job.spec.action_mode,
             "experiment": job.experiment, "qn_lpm": round(qn, 9),
             "dtheta_deg": c.dtheta_deg, "mass_kg": c.mass_kg, "period_s": c.period_s,
@@ -68,7 +77,7 @@ def run_job(job: Job) -> JobResult:
         if c in job.trajectories_for:
             ep = episodes[0]
             trajectories.append({
-                "policy": job.spec.label, "valve": job.valve, "kth": job.spec.row_kth,
+                "policy": job.spec.label, "valve": job.valve, "kth": _row_kth(job.spec, act, base, c),
                 "controller": job.spec.row_controller, "experiment": job.experiment,
                 "qn_lpm": round(qn, 9), "condition": c, "time": ep.time, "reference": ep.reference,
                 "angle": ep.angle, "recruitment": ep.recruitment, "muscle_pressures": ep.muscle_pressures,

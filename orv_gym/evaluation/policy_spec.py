@@ -84,7 +84,16 @@ class PolicySpec:
 
     @property
     def row_kth(self) -> float:
-        return self.kth if self.kind == "baseline" else float(self.env_kwargs.get("kth", 1.0))
+        """The k_th in the rows: NaN where it is chosen per task (the table; a residual on ``kth="table"``)."""
+        if self.kind == "baseline":
+            return self.kth
+        kth = self.env_kwargs.get("kth", 1.0)
+        return math.nan if self.kind == "table" or kth == "table" else float(kth)
+
+    @property
+    def kth_per_task(self) -> bool:
+        """Whether the baseline's k_th is chosen per task (the table, or a residual on ``kth="table"``)."""
+        return self.kind == "table" or self.env_kwargs.get("kth") == "table"
 
     @property
     def row_controller(self) -> str:

@@ -127,7 +127,7 @@ def group_yardstick_scores(rows: Sequence[Mapping[str, Any]], groups: Mapping[st
         yardsticks = {name: score_matrix({0: returns}, ref, valve_bound, conditions=conditions)
                       for name, returns in references.items()}
         yardsticks["per-condition best k_th"] = score_matrix(
-            {0: _per_condition_best(rows, valve, conditions)}, ref, valve_bound, conditions=conditions)
+            {0: per_condition_best(rows, valve, conditions)}, ref, valve_bound, conditions=conditions)
         entry = aggregate_scores(learned, yardsticks, reps=reps, seed=seed) if learned else {}
         entry["per_seed"] = {name: {str(s): {f"{c[0]:g}/{c[1]:g}": float(v) for c, v in zip(m.conditions, row)}
                                     for s, row in zip(m.seeds, m.scores)} for name, m in learned.items()}
@@ -138,7 +138,7 @@ def group_yardstick_scores(rows: Sequence[Mapping[str, Any]], groups: Mapping[st
     return out
 
 
-def _per_condition_best(rows: Sequence[Mapping[str, Any]], valve: str,
+def per_condition_best(rows: Sequence[Mapping[str, Any]], valve: str,
                         conditions: Sequence[Condition]) -> dict[Condition, float]:
     """The best constant k_th of each condition, chosen on that condition, among the evaluated baseline rows."""
     best: dict[Condition, float] = {}

@@ -46,15 +46,20 @@ from .normalized import (
     bound_returns,
     global_kth_returns,
     normalized_table,
+    per_condition_best,
     row_return,
     table_label,
 )
+from .targets import group_targets, within
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "docs" / "results"
 OUT = RESULTS / "yardsticks"
 FIGURES = REPO / "docs" / "figures"
 ROWS = {2: RESULTS / "learned" / "results.csv", 3: RESULTS / "learned" / "units3" / "results.csv"}
+# the same policies on the generalization draw (docs/results/yardsticks/conditions_generalization_n<units>.json)
+GENERALIZATION_ROWS = {2: RESULTS / "learned" / "generalization" / "results.csv",
+                       3: RESULTS / "learned" / "units3_generalization" / "results.csv"}
 BOUNDS = {2: OUT / "bound_n2.json", 3: OUT / "bound_n3.json"}
 TRADEOFF = OUT / "bound_tradeoff.json"
 VALVES = ("orv", "mvs")
@@ -205,6 +210,7 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
                 continue
             v_entry: dict[str, Any] = {"rungs": rungs(rows, records, valve, units, study[valve], conditions),
                                        "table_family": table_family(rows, valve)}
+            v_entry["kth_schedule_cap"] = kth_schedule_cap(v_entry["rungs"])
             # the normalized scores as the evaluation computed them (evaluate.py --bound -> over_seeds.json)
             if valve in over_seeds.get("yardsticks", {}):
                 v_entry["normalized"] = over_seeds["yardsticks"][valve]
@@ -213,6 +219,11 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
             v_entry["reference_case_rows"] = len(reference)
             entry["valves"][valve] = v_entry
         entry["orv_vs_mvs"] = _orv_vs_mvs(entry)
+        entry["targets"] = {"test": set_targets(rows, over_seeds)}
+        gen = GENERALIZATION_ROWS[units]
+        if gen.is_file():
+            entry["targets"]["generalization"] = set_targets(read_rows(gen),
+                                                             json.loads((gen.parent / "over_seeds.json").read_text()))
         report["bundles"][str(units)] = entry
     report["bound_tradeoff"] = bound_tradeoff()
     if REFERENCE_ROWS.is_file() and BOUNDS[2].is_file():
@@ -220,6 +231,120 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
                                                   json.loads(BOUNDS[2].read_text())["records"],
                                                   json.loads((REFERENCE_ROWS.parent / "over_seeds.json").read_text()))
     return report
+
+
+def kth_schedule_cap(rung: Mapping[str, Any]) -> float | None:
+    """The most of the gap from the table to the valve-command bound a k_th schedule can close (mean returns):
+    (k_th-schedule bound - table) / (valve bound - table); None without both bounds."""
+    table, kth_bound, valve_bound = (rung.get(RUNGS[i]) for i in (3, 6, 7))
+    if not (table and kth_bound and valve_bound):
+        return None
+    gap = valve_bound["mean_return"] - table["mean_return"]
+    return float((kth_bound["mean_return"] - table["mean_return"]) / gap) if gap > 0 else None
+
+
+def _wraps_table(rows: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> bool:
+    """Whether a group's models are residual policies on ``kth="table"`` (their run's config says so)."""
+    sources = {str(r.get("source", "")) for r in rows if r["policy"] in labels}
+    for source in sources:
+        config = Path(source).parent / "config.json"
+        if not config.is_file():
+            return False
+        kwargs = json.loads(config.read_text()).get("env_kwargs", {}) or {}
+        if not (kwargs.get("action_mode") == "residual" and kwargs.get("kth") == "table"):
+            return False
+    return bool(sources)
+
+
+def set_targets(rows: Sequence[Mapping[str, Any]], over_seeds: Mapping[str, Any]) -> dict[str, Any]:
+    """Per valve and learned group, the targets on one evaluation's conditions (orv_gym.yardsticks.targets)."""
+    out: dict[str, Any] = {}
+    for valve in VALVES:
+        tlabel = table_label(rows, valve)
+        if tlabel is None:
+            continue
+        conditions = sorted({condition_key(r) for r in rows if r["valve"] == valve and r["policy"] == tlabel
+                             and r["experiment"] == "grid"})
+        best = per_condition_best(rows, valve, conditions)
+        family = table_family(rows, valve)
+        scored = over_seeds.get("yardsticks", {}).get(valve, {}).get("references", {}).get("table", {})
+        groups = {}
+        for name, seeds in sorted(seed_groups_of(rows, valve).items()):
+            gap = scored.get("groups", {}).get(name, {}).get("iqm")
+            groups[name] = group_targets(rows, seeds, valve, tlabel, best, family, gap,
+                                         _wraps_table(rows, list(seeds.values())), conditions)
+        out[valve] = {"conditions": [list(c) for c in conditions], "table_policy": tlabel, "groups": groups}
+    return out
+
+
+def _yes(flag: Any) -> str:
+    return "n/a" if flag is None else ("**met**" if flag else "not met")
+
+
+def targets_table(targets: Mapping[str, Any]) -> str:
+    """One row per (valve, learned group): the targets (a)-(e) of orv_gym.yardsticks.targets."""
+    rows = []
+    for valve, v in targets.items():
+        for name, t in v["groups"].items():
+            a, b, d = t["a"], t["b"], t["d"]
+            c, e = t.get("c"), t.get("e")
+            gain = a["gain_over_table_iqm"]
+            worst = max(p["worst_objective_ratio"] for p in t["per_seed"])
+            fewest = min(p["no_worse_than_table"] for p in t["per_seed"])
+            rows.append((
+                valve.upper(), name, t["seeds"],
+                f"{t['mean_return_iqm_over_seeds']:.4f} / {t['table_mean_return']:.4f}",
+                f"{gain['point']:+.4f} [{gain['ci'][0]:+.4f}, {gain['ci'][1]:+.4f}] {_yes(a['met'])}",
+                f"{a['moonshot_conditions_above_per_condition_best']}/{t['conditions']}",
+                f"{fewest}/{t['conditions']}, {worst:.2f}x; {b['seeds_met']}/{t['seeds']} seeds {_yes(b['met'])}",
+                "n/a" if c is None else (f"{c['gap_closed_iqm']['point']:.2f} [{c['gap_closed_iqm']['ci'][0]:.2f}, "
+                                         f"{c['gap_closed_iqm']['ci'][1]:.2f}] {_yes(c['met'])}"),
+                f"{d['seeds_met']}/{t['seeds']} seeds {_yes(d['met'])}",
+                "n/a" if e is None else f"{e['seeds_met']}/{t['seeds']} seeds {_yes(e['met'])}",
+            ))
+    return markdown_table(
+        ["valve", "group", "seeds", "mean return: group (IQM over seeds) / table",
+         "(a) return gain over the table, IQM [95 % CI]", "(a) moonshot: conditions above the per-condition best k_th",
+         "(b) fewest conditions no worse than the table, worst objective ratio; seeds that meet it",
+         "(c) gap closed from the table to the bound, IQM [95 % CI]",
+         "(d) efficiency at least the table family's at the seed's IAE",
+         "(e) residual beats the table it wraps on every condition"], rows)
+
+
+def generalization_check(test: Mapping[str, Any], gen: Mapping[str, Any]) -> list[str]:
+    """Per group on both sets: whether the generalization draw's (a) gain and (c) gap closed are within 10 %."""
+    out = []
+    for valve, v in gen.items():
+        for name, g in v["groups"].items():
+            t = test.get(valve, {}).get("groups", {}).get(name)
+            if t is None:
+                continue
+            parts = []
+            for what, key in (("(a) gain", "a"), ("(c) gap closed", "c")):
+                if key not in t or key not in g:
+                    continue
+                tv = t[key]["gain_over_table_iqm"]["point"] if key == "a" else t[key]["gap_closed_iqm"]["point"]
+                gv = g[key]["gain_over_table_iqm"]["point"] if key == "a" else g[key]["gap_closed_iqm"]["point"]
+                parts.append(f"{what} {gv:+.4f} against {tv:+.4f} on the test grid "
+                             f"({'within' if within(tv, gv) else 'not within'} 10 %)")
+            if parts:
+                out.append(f"{valve.upper()} {name}: " + "; ".join(parts) + ".")
+    return out
+
+
+def targets_markdown(entry: Mapping[str, Any], units: str) -> list[str]:
+    lines = []
+    targets = entry.get("targets", {})
+    for set_name in ("test", "generalization"):
+        if set_name not in targets or not targets[set_name]:
+            continue
+        n = len(next(iter(targets[set_name].values()))["conditions"])
+        lines.append(f"**{units} muscles, the learned-control targets on the {set_name} "
+                     f"{'grid' if set_name == 'test' else 'draw'} ({n} conditions):**\n")
+        lines.append(targets_table(targets[set_name]) + "\n")
+    if "generalization" in targets and "test" in targets:
+        lines += [f"- {s}" for s in generalization_check(targets["test"], targets["generalization"])] + [""]
+    return lines
 
 
 def reference_case(rows: Sequence[Mapping[str, Any]], records: Sequence[Mapping[str, Any]],
@@ -483,6 +608,7 @@ def learned_markdown(report: Mapping[str, Any]) -> str:
         lines += [f"- {s}" for s in learned_sentences(entry)] + [""]
         lines.append(normalized_table({v: e["normalized"] for v, e in entry["valves"].items()
                                        if "normalized" in e}) + "\n")
+        lines += targets_markdown(entry, units)
     return "\n".join(lines)
 
 
