@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The evaluations behind the learned-control results, from the shipped models (agents/models/), -v1 envs:
 #   bash agents/evaluate_learned.sh        (all four parts below, about 35 minutes on 2 cores)
-#   bash agents/evaluate_learned.sh test reference     (only the parts named: test reference units3 robustness)
+#   bash agents/evaluate_learned.sh test reference     (only the parts named: test generalization reference reference_case units3 robustness)
 # 1. test: every seed of every learned group (the k_th schedules, the recipe comparison, residual and direct)
 #    on the held-out test grid, against the best fixed k_th of each
 #    valve and against the baseline's k_th frontier -> docs/results/learned/ (results.csv, summary.md,
@@ -10,8 +10,10 @@
 #    10 % beyond the range included; docs/results/yardsticks/conditions_generalization_n2.json), scored against
 #    its own bound (bound_gen_n2.json) -> docs/results/learned/generalization/
 # 2. reference: the reference case, the best baseline and the median seed -> docs/results/learned/reference_<valve>/
+# 2b. reference_case: every group and the yardsticks on the study's reference case, against its bound
+#    -> docs/results/yardsticks/reference_case/ (the yardsticks report's reference-case rungs)
 # 3. units3: bundles of three: the same on the bundle's test grid -> docs/results/learned/units3/
-# 4. robustness: the best baselines, the median seeds and the robust schedules on every fault scenario and on
+# 4. robustness: the best baselines, the table, the median seeds and the robust schedules on every fault scenario and on
 #    randomized plants
 #    -> docs/results/learned/robustness/
 # The best fixed k_th of each valve on -v1: docs/results/learned/search/kth_<valve>_best.json.
@@ -27,7 +29,7 @@ KO=$(best_kth orv)
 KM=$(best_kth mvs)
 refs=(--reference-kth "orv=$KO" "mvs=$KM")
 parts=("$@")
-[ ${#parts[@]} -gt 0 ] || parts=(test generalization reference units3 robustness)
+[ ${#parts[@]} -gt 0 ] || parts=(test generalization reference reference_case units3 robustness)
 wants() { [[ " ${parts[*]} " == *" $1 "* ]]; }
 
 # the per-task k_th table (docs/results/yardsticks/kth_table_<valve>_n<units>.npz, benchmarks/kth_table.py) and its
@@ -76,6 +78,13 @@ if wants reference; then
   done
 fi
 
+if wants reference_case; then
+  # shellcheck disable=SC2046
+  python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,baseline:kth=table$(for g in $GROUPS2; do printf ',%s' "$M/$g"; done)" \
+    --grid reference "${refs[@]}" --frontier $(bound_of n2) --no-progress --workers 2 \
+    --out docs/results/yardsticks/reference_case
+fi
+
 if wants units3; then
   # shellcheck disable=SC2046
   python evaluate.py --units 3 --policies "$(policies_of 3 "$GROUPS3")" --grid test_units3 "${refs[@]}" --frontier \
@@ -84,7 +93,7 @@ fi
 
 
 if wants robustness; then
-  python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,$(median orv_threshold),$(median mvs_threshold),$M/orv_threshold_robust,$M/mvs_threshold_robust" \
+  python evaluate.py --policies "baseline:kth=$KO,baseline:kth=$KM,baseline:kth=table,$(median orv_threshold),$(median mvs_threshold),$(median orv_residual_table),$(median mvs_residual_table),$M/orv_threshold_robust,$M/mvs_threshold_robust" \
     --grid test "${refs[@]}" --randomized-plants 3 --no-progress --workers 2 \
     --faults burst_unit1,burst_unit1_noskip,leak_unit2,payload_step,supply_droop,degraded_valve,sensor_bias \
     --out docs/results/learned/robustness

@@ -3,8 +3,8 @@
 # task (kth: table), so a zero action is the table. Trained on the benchmark's objective (reward_energy
 # 1e-3, the yardsticks' weights), with the tracking reward's per-task factor clipped to 1..30 (the easy
 # rises, where the table is already close to perfect, weigh up to 30x more; the hard ones keep the env's
-# weight) and the learning rate decayed linearly to 0 (at a constant rate the policy drifts after about
-# 400 000 steps). The choice: docs/results/learned/diagnosis/ (agents/diagnose_learned.sh).
+# weight) and the learning rate decayed linearly to 0 (at a constant rate the policy drifts after a few
+# 100 000 steps). The choice: docs/results/learned/diagnosis/ (agents/diagnose_learned.sh).
 default:
   n_timesteps: 500000
   n_envs: 8

@@ -381,6 +381,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--conditions", default="", help="only these 'rise:mass' conditions (comma list)")
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--resume", action="store_true", help="keep the jobs already in the part's JSON")
+    ap.add_argument("--rerun", default="",
+                    help="with --resume: drop these 'rise:mass' jobs (of --valves) from the part's JSON and run them "
+                         "again (a policy beat the bound there: bound_<part>_check.json); recorded under 'reruns'")
+    ap.add_argument("--reason", default="", help="with --rerun: why, recorded beside it")
     args = ap.parse_args(argv)
     out_dir = Path(args.out)
     if args.part == "check":
@@ -411,8 +415,18 @@ def main(argv: list[str] | None = None) -> None:
     json_path = out_dir / f"bound_{args.part}.json"
     done: list[dict[str, Any]] = []
     arrays: dict[str, dict[str, np.ndarray]] = {v: {} for v in valves}
+    previous: dict[str, Any] = {}
+    if args.rerun and not args.resume:
+        ap.error("--rerun goes with --resume (it keeps every other job of the part)")
     if args.resume and json_path.is_file():
-        done = json.loads(json_path.read_text())["jobs"]
+        previous = json.loads(json_path.read_text())
+        done = previous["jobs"]
+        if args.rerun:
+            again = {tuple(float(x) for x in t.split(":")) for t in args.rerun.split(",")}
+            done = [d for d in done if not (d["valve"] in valves and (d["dtheta_deg"], d["mass_kg"]) in again)]
+            conditions_again = [c for c in conditions if (c.dtheta_deg, c.mass_kg) in again]
+            jobs = [Job(v, units, c, w, classes, args.evaluations, args.policies, tag)
+                    for w, tag in weights for c in conditions_again for v in valves]
         for v in valves:
             npz = out_dir / f"bound_{args.part}_{v}.npz"
             if npz.is_file():
@@ -439,6 +453,17 @@ def main(argv: list[str] | None = None) -> None:
     if args.part == "n2" and not args.resume:
         meta["rollout_cost"] = {v: rollout_cost(v) for v in valves}
         print("rollout cost:", json.dumps(meta["rollout_cost"]), flush=True)
+    for key in ("rollout_cost", "wall_s_note", "reruns"):  # a resumed part keeps what its first run recorded
+        if key in previous and key not in meta:
+            meta[key] = previous[key]
+    if previous:  # wall_s is this run's: the first run's is kept beside it
+        meta["wall_s_first_run"] = previous.get("wall_s_first_run", previous.get("wall_s"))
+    if previous and previous.get("extra_policies") != args.policies:
+        meta["extra_policies"] = f"{previous.get('extra_policies')}; resumed with: {args.policies or 'none'}"
+    if args.rerun:
+        meta["reruns"] = [*meta.get("reruns", []), {
+            "valves": valves, "conditions": args.rerun, "reason": args.reason, "evaluations": args.evaluations,
+            "extra_policies": args.policies, "machine": meta["machine"]}]
     started = time.perf_counter()
 
     def write() -> None:

@@ -45,8 +45,9 @@ README_START = "<!-- headline-results:start (python -m orv_gym.evaluation.headli
 README_END = "<!-- headline-results:end -->"
 # the groups whose median seeds the reference-case figure shows, one per valve
 FIGURE_GROUPS = ("orv_threshold", "mvs_threshold")
-# the groups of the README's results table: the policies the shipped defaults train
-README_GROUPS = FIGURE_GROUPS
+# the groups of the README's results table: the best learned policies (the residual on the per-task table) and
+# the policies the shipped defaults train (the learned k_th schedules)
+README_GROUPS = ("orv_residual_table", "mvs_residual_table", *FIGURE_GROUPS)
 
 # a seeds root's name -> what the policy is (its valve is a column of its own)
 _KINDS = (
@@ -54,7 +55,7 @@ _KINDS = (
     ("residual", "residual on the baseline"),
     ("direct", "direct (no baseline)"),
 )
-_VARIANTS = (("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
+_VARIANTS = (("_table", "on the per-task table's `k_th`"), ("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
              ("_units3", "bundle of three muscles"), ("_absolute", "absolute tracking reward"),
              ("_normalized", "per-task normalized tracking reward"))
 

@@ -281,11 +281,14 @@ def _yes(flag: Any) -> str:
     return "n/a" if flag is None else ("**met**" if flag else "not met")
 
 
-def targets_table(targets: Mapping[str, Any]) -> str:
-    """One row per (valve, learned group): the targets (a)-(e) of orv_gym.yardsticks.targets."""
+def targets_table(targets: Mapping[str, Any], only: Mapping[str, str] | None = None) -> str:
+    """One row per (valve, learned group): the targets (a)-(e) of orv_gym.yardsticks.targets (``only``: the
+    one group per valve to show)."""
     rows = []
     for valve, v in targets.items():
         for name, t in v["groups"].items():
+            if only is not None and only.get(valve) != name:
+                continue
             a, b, d = t["a"], t["b"], t["d"]
             c, e = t.get("c"), t.get("e")
             gain = a["gain_over_table_iqm"]
@@ -332,18 +335,32 @@ def generalization_check(test: Mapping[str, Any], gen: Mapping[str, Any]) -> lis
     return out
 
 
-def targets_markdown(entry: Mapping[str, Any], units: str) -> list[str]:
+def best_groups(entry: Mapping[str, Any]) -> dict[str, str]:
+    """The best learned group of each valve (the rung's, by the IQM over seeds of the seeds' mean return)."""
+    out = {}
+    for valve, v in entry["valves"].items():
+        best = v["rungs"].get(RUNGS[5])
+        if best:
+            out[valve] = best["group"]
+    return out
+
+
+def targets_markdown(entry: Mapping[str, Any], units: str, only: Mapping[str, str] | None = None) -> list[str]:
     lines = []
     targets = entry.get("targets", {})
     for set_name in ("test", "generalization"):
         if set_name not in targets or not targets[set_name]:
             continue
         n = len(next(iter(targets[set_name].values()))["conditions"])
-        lines.append(f"**{units} muscles, the learned-control targets on the {set_name} "
+        which = "the best learned group's" if only is not None else "the learned groups'"
+        lines.append(f"**{units} muscles, {which} targets on the {set_name} "
                      f"{'grid' if set_name == 'test' else 'draw'} ({n} conditions):**\n")
-        lines.append(targets_table(targets[set_name]) + "\n")
+        lines.append(targets_table(targets[set_name], only) + "\n")
     if "generalization" in targets and "test" in targets:
-        lines += [f"- {s}" for s in generalization_check(targets["test"], targets["generalization"])] + [""]
+        checks = generalization_check(targets["test"], targets["generalization"])
+        if only is not None:
+            checks = [c for c in checks if any(c.startswith(f"{v.upper()} {g}:") for v, g in only.items())]
+        lines += [f"- {s}" for s in checks] + [""]
     return lines
 
 
@@ -585,6 +602,7 @@ def readme_block(report: Mapping[str, Any]) -> str:
         lines += [f"**{units} muscles** ({len(entry['conditions'])} test conditions; mean over them):", "",
                   rung_table(entry), "", f"With {units} muscles {verdict(entry)}", ""]
         lines += [f"- {s}" for s in learned_sentences(entry)] + [""]
+        lines += targets_markdown(entry, units, best_groups(entry))
     if "reference_case" in report:
         ref = report["reference_case"]
         lines += ["**The reference case** (20 deg, 2.2 kg), where the study states the ORV's edge (finding 1):", "",
