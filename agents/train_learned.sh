@@ -40,7 +40,8 @@ python train.py "${common[@]}" --seeds 0-2 --env-kwargs '{"units": 3, "mass_kg":
   --hyperparams agents/ppo_absolute_reward.yml --out "runs/${valve}_threshold_units3"
 # the residual on the table (agents/ppo_residual_table.yml: a valve-command residual on the baseline with
 # the per-task table's k_th, kth=table), 500 000 steps, 5 seeds, for two and for three muscles: the
-# results' best learned policies (docs/learned-control.md). About 5-6 min of one core per seed.
+# results' best learned policies (docs/learned-control.md). 215-290 s per seed with two trainings sharing the
+# 2 cores (docs/results/learned/training/<valve>_residual_table*.json).
 residual_table=(--hyperparams agents/ppo_residual_table.yml)
 python train.py "${common[@]}" "${residual_table[@]}" --seeds 0-4 --out "runs/${valve}_residual_table"
 python train.py "${common[@]}" "${residual_table[@]}" --seeds 0-4 --env-kwargs '{"units": 3, "mass_kg": [1.7, 3.4]}' \

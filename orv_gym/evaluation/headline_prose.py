@@ -39,7 +39,8 @@ PROSE = """\
 *The ORV's baseline over {sweep_kth} `k_th` values on the test grid (its Pareto
 frontier in black) and every learned seed (dots; star: each group's IQM
 with 95 % CI): the shipped schedule (blue), the same with the absolute
-reward, residual and direct; the MVS's: `docs/results/learned/frontier_mvs.png`.* Both valves meet
+reward, the residual on the table, residual and direct; the MVS's:
+`docs/results/learned/frontier_mvs.png`.* The learned `k_th` schedules: both valves meet
 the IAE target at matched efficiency (<= {iae_target} x). Every ORV seed is within
 {seed_bound} x of the matched baseline on every test condition. For that the ORV's
 recipe normalizes the tracking reward per task: with the env's absolute
