@@ -55,7 +55,8 @@ _KINDS = (
     ("residual", "residual on the baseline"),
     ("direct", "direct (no baseline)"),
 )
-_VARIANTS = (("_table", "on the per-task table's `k_th`"), ("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
+_VARIANTS = (("_table", "on the per-task table's `k_th`"),
+             ("_robust", "trained on randomized plants"), ("_1m", "1 000 000 training steps"),
              ("_units3", "bundle of three muscles"), ("_absolute", "absolute tracking reward"),
              ("_normalized", "per-task normalized tracking reward"))
 

@@ -41,6 +41,8 @@ from ..evaluation.over_seeds import group_of
 from ..evaluation.row_values import condition_key
 from ..result_rows import is_default_baseline
 from ..sweeps.stats import iqm
+from ..tasks import UNITS3_MASS_RANGE_KG
+from ..versions import LATEST_VERSION, VERSIONS
 from .normalized import (
     NOMINAL_EXPERIMENTS,
     bound_returns,
@@ -219,11 +221,11 @@ def build(units_list: Sequence[int] = (2, 3)) -> dict[str, Any]:
             v_entry["reference_case_rows"] = len(reference)
             entry["valves"][valve] = v_entry
         entry["orv_vs_mvs"] = _orv_vs_mvs(entry)
-        entry["targets"] = {"test": set_targets(rows, over_seeds)}
+        entry["targets"] = {"test": set_targets(rows, over_seeds, units)}
         gen = GENERALIZATION_ROWS[units]
         if gen.is_file():
-            entry["targets"]["generalization"] = set_targets(read_rows(gen),
-                                                             json.loads((gen.parent / "over_seeds.json").read_text()))
+            entry["targets"]["generalization"] = set_targets(
+                read_rows(gen), json.loads((gen.parent / "over_seeds.json").read_text()), units)
         report["bundles"][str(units)] = entry
     report["bound_tradeoff"] = bound_tradeoff()
     if REFERENCE_ROWS.is_file() and BOUNDS[2].is_file():
@@ -256,7 +258,12 @@ def _wraps_table(rows: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> bo
     return bool(sources)
 
 
-def set_targets(rows: Sequence[Mapping[str, Any]], over_seeds: Mapping[str, Any]) -> dict[str, Any]:
+def task_mass_range(units: int) -> tuple[float, float]:
+    """The task distribution's tip masses of a bundle size (the envs' default; three muscles: their own)."""
+    return UNITS3_MASS_RANGE_KG if units == 3 else VERSIONS[LATEST_VERSION].mass_range_kg
+
+
+def set_targets(rows: Sequence[Mapping[str, Any]], over_seeds: Mapping[str, Any], units: int) -> dict[str, Any]:
     """Per valve and learned group, the targets on one evaluation's conditions (orv_gym.yardsticks.targets)."""
     out: dict[str, Any] = {}
     for valve in VALVES:
@@ -272,7 +279,8 @@ def set_targets(rows: Sequence[Mapping[str, Any]], over_seeds: Mapping[str, Any]
         for name, seeds in sorted(seed_groups_of(rows, valve).items()):
             gap = scored.get("groups", {}).get(name, {}).get("iqm")
             groups[name] = group_targets(rows, seeds, valve, tlabel, best, family, gap,
-                                         _wraps_table(rows, list(seeds.values())), conditions)
+                                         _wraps_table(rows, list(seeds.values())), conditions,
+                                         mass_range=task_mass_range(units))
         out[valve] = {"conditions": [list(c) for c in conditions], "table_policy": tlabel, "groups": groups}
     return out
 
@@ -330,6 +338,12 @@ def generalization_check(test: Mapping[str, Any], gen: Mapping[str, Any]) -> lis
                 gv = g[key]["gain_over_table_iqm"]["point"] if key == "a" else g[key]["gap_closed_iqm"]["point"]
                 parts.append(f"{what} {gv:+.4f} against {tv:+.4f} on the test grid "
                              f"({'within' if within(tv, gv) else 'not within'} 10 %)")
+            a = g["a"]
+            if a.get("inside_mass_range") and a.get("beyond_mass_range", {}).get("conditions"):
+                inside, beyond = a["inside_mass_range"], a["beyond_mass_range"]
+                parts.append(f"mean gain {inside['mean_gain']:+.4f} on the {inside['conditions']} tasks inside the "
+                             f"mass range and {beyond['mean_gain']:+.4f} on the {beyond['conditions']} beyond it "
+                             f"(test grid: {t['a']['mean_gain_over_table']:+.4f})")
             if parts:
                 out.append(f"{valve.upper()} {name}: " + "; ".join(parts) + ".")
     return out

@@ -63,8 +63,13 @@ def efficiency_at(family: Sequence[Mapping[str, Any]], iae: float) -> float | No
 def group_targets(rows: Sequence[Mapping[str, Any]], seeds: Mapping[int, str], valve: str, table_label: str,
                   per_condition_best: Mapping[Condition, float], family: Sequence[Mapping[str, Any]],
                   gap_closed: Mapping[str, Any] | None, residual_on_table: bool, conditions: Sequence[Condition],
-                  *, reps: int = 2000, seed: int = 0) -> dict[str, Any]:
-    """Targets (a)-(e) of one group on ``conditions`` (see the module docstring)."""
+                  *, mass_range: tuple[float, float] | None = None, reps: int = 2000,
+                  seed: int = 0) -> dict[str, Any]:
+    """Targets (a)-(e) of one group on ``conditions`` (see the module docstring).
+
+    ``mass_range``: the task distribution's tip masses; (a) then also gives the mean gain on the conditions
+    inside it and on those beyond it.
+    """
     table = _by_condition(rows, table_label, valve)
     missing = [c for c in conditions if c not in table]
     if missing:
@@ -93,6 +98,13 @@ def group_targets(rows: Sequence[Mapping[str, Any]], seeds: Mapping[int, str], v
             "efficiency_at_least_table_family": None if frontier_eff is None else bool(eff >= frontier_eff - 1e-12),
         })
     gain = iqm_estimate(np.array(gains), reps=reps, seed=seed).to_dict()
+    mean_gain = np.mean(np.array(gains), axis=0)  # per condition, over the seeds
+    split: dict[str, Any] = {}
+    if mass_range is not None:
+        inside = np.array([mass_range[0] - 1e-9 <= c[1] <= mass_range[1] + 1e-9 for c in conditions])
+        for name, mask in (("inside_mass_range", inside), ("beyond_mass_range", ~inside)):
+            split[name] = {"conditions": int(mask.sum()),
+                           "mean_gain": float(mean_gain[mask].mean()) if mask.any() else None}
     n = len(conditions)
     mean_over_seeds = np.mean(np.array(mean_returns), axis=0)
     best = np.array([per_condition_best[c] for c in conditions])
@@ -101,6 +113,7 @@ def group_targets(rows: Sequence[Mapping[str, Any]], seeds: Mapping[int, str], v
         "mean_return_iqm_over_seeds": float(iqm_estimate(np.array([[p["mean_return"]] for p in per_seed]),
                                                         reps=reps, seed=seed).point),
         "a": {"gain_over_table_iqm": gain, "met": bool(gain["ci"][0] > 0),
+              "mean_gain_over_table": float(mean_gain.mean()), **split,
               "moonshot_conditions_above_per_condition_best": int(np.sum(mean_over_seeds > best + TIE)),
               "moonshot_met": bool(np.all(mean_over_seeds > best + TIE))},
         "b": {"allowed_worse": allowed_worse(n), "max_objective_ratio": MAX_OBJECTIVE_RATIO,
