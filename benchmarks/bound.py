@@ -456,7 +456,7 @@ def main(argv: list[str] | None = None) -> None:
     for key in ("rollout_cost", "wall_s_note", "reruns"):  # a resumed part keeps what its first run recorded
         if key in previous and key not in meta:
             meta[key] = previous[key]
-    if previous:  # wall_s is this run's: the first run's is kept beside it
+    if previous:  # wall_s is this run's: the first run's is kept beside it (set by hand where a note says it)
         meta["wall_s_first_run"] = previous.get("wall_s_first_run", previous.get("wall_s"))
     if previous and previous.get("extra_policies") != args.policies:
         meta["extra_policies"] = f"{previous.get('extra_policies')}; resumed with: {args.policies or 'none'}"

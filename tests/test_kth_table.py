@@ -263,5 +263,5 @@ def test_kth_table_is_drawn_per_episode_in_the_batched_env():
     _, info = vec.reset(seed=4)
     table = KthTable.load(shipped_table_path("mvs", 2))
     expected = [table.choose(r, m) for r, m in zip(info["task_dtheta_deg"], info["task_mass_kg"])]
-    np.testing.assert_array_equal(info["kth"], expected)
+    assert info["kth"].tolist() == expected
     vec.close()

@@ -226,6 +226,8 @@ class ScenarioTable(MarkdownDirective):
                     raise ValueError(f"column {item!r}: no group on {valve!r} names a reference")
                 header = f"{valve.upper()} {reference.replace('baseline:kth=', 'baseline, k_th ')}"
                 columns.append((header, reference, valve))
+            elif name.startswith("baseline:"):  # a baseline policy by its label (e.g. the per-task table)
+                columns.append((f"{valve.upper()} {name.replace('baseline:kth=', 'baseline, k_th ')}", name, valve))
             elif name in groups:
                 g = groups[name]
                 columns.append((f"{valve.upper()} {name} (seed {g['median_seed']})", g["median_seed_policy"], valve))

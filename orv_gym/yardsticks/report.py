@@ -289,9 +289,10 @@ def _yes(flag: Any) -> str:
     return "n/a" if flag is None else ("**met**" if flag else "not met")
 
 
-def targets_table(targets: Mapping[str, Any], only: Mapping[str, str] | None = None) -> str:
+def targets_table(targets: Mapping[str, Any], only: Mapping[str, str] | None = None,
+                  lead: Sequence[tuple[str, str]] = ()) -> str:
     """One row per (valve, learned group): the targets (a)-(e) of orv_gym.yardsticks.targets (``only``: the
-    one group per valve to show)."""
+    one group per valve to show; ``lead``: (header, cell) columns put first, the same on every row)."""
     rows = []
     for valve, v in targets.items():
         for name, t in v["groups"].items():
@@ -303,18 +304,18 @@ def targets_table(targets: Mapping[str, Any], only: Mapping[str, str] | None = N
             worst = max(p["worst_objective_ratio"] for p in t["per_seed"])
             fewest = min(p["no_worse_than_table"] for p in t["per_seed"])
             rows.append((
-                valve.upper(), name, t["seeds"],
+                *(cell for _, cell in lead), valve.upper(), name, t["seeds"],
                 f"{t['mean_return_iqm_over_seeds']:.4f} / {t['table_mean_return']:.4f}",
                 f"{gain['point']:+.4f} [{gain['ci'][0]:+.4f}, {gain['ci'][1]:+.4f}] {_yes(a['met'])}",
                 f"{a['moonshot_conditions_above_per_condition_best']}/{t['conditions']}",
-                f"{fewest}/{t['conditions']}, {worst:.2f}x; {b['seeds_met']}/{t['seeds']} seeds {_yes(b['met'])}",
+                f"{fewest}/{t['conditions']}, {worst:.2f}x; {b['seeds_met']}/{t['seeds']} seeds: {_yes(b['met'])}",
                 "n/a" if c is None else (f"{c['gap_closed_iqm']['point']:.2f} [{c['gap_closed_iqm']['ci'][0]:.2f}, "
                                          f"{c['gap_closed_iqm']['ci'][1]:.2f}] {_yes(c['met'])}"),
-                f"{d['seeds_met']}/{t['seeds']} seeds {_yes(d['met'])}",
-                "n/a" if e is None else f"{e['seeds_met']}/{t['seeds']} seeds {_yes(e['met'])}",
+                f"{d['seeds_met']}/{t['seeds']} seeds: {_yes(d['met'])}",
+                "n/a" if e is None else f"{e['seeds_met']}/{t['seeds']} seeds: {_yes(e['met'])}",
             ))
     return markdown_table(
-        ["valve", "group", "seeds", "mean return: group (IQM over seeds) / table",
+        [*(header for header, _ in lead), "valve", "group", "seeds", "mean return: group (IQM over seeds) / table",
          "(a) return gain over the table, IQM [95 % CI]", "(a) moonshot: conditions above the per-condition best k_th",
          "(b) fewest conditions no worse than the table, worst objective ratio; seeds that meet it",
          "(c) gap closed from the table to the bound, IQM [95 % CI]",
@@ -357,6 +358,42 @@ def best_groups(entry: Mapping[str, Any]) -> dict[str, str]:
         if best:
             out[valve] = best["group"]
     return out
+
+
+def readme_targets(report: Mapping[str, Any]) -> list[str]:
+    """The README's one table of the targets: each bundle size's best learned groups on each set."""
+    tables, checks = [], []
+    for units, entry in report["bundles"].items():
+        only = best_groups(entry)
+        targets = entry.get("targets", {})
+        for set_name in ("test", "generalization"):
+            if targets.get(set_name):
+                n = len(next(iter(targets[set_name].values()))["conditions"])
+                tables.append(targets_table(targets[set_name], only,
+                                            lead=(("muscles", units), ("conditions", f"{set_name} ({n})"))))
+        if "generalization" in targets and "test" in targets:
+            checks += [c for c in generalization_check(targets["test"], targets["generalization"])
+                       if any(c.startswith(f"{v.upper()} {g}:") for v, g in only.items())]
+    if not tables:
+        return []
+    # one table: the first block's header, every block's rows
+    body = [line for i, t in enumerate(tables) for line in t.splitlines()[(0 if i == 0 else 2):]]
+    missed = sorted({key for entry in report["bundles"].values()
+                     for set_targets in entry.get("targets", {}).values()
+                     for valve, v in set_targets.items() for name, t in v["groups"].items()
+                     if best_groups(entry).get(valve) == name
+                     for key in "bcde" if key in t and not t[key]["met"]})
+    why = {"b": "(b) and (e): some seeds still lose to the table on the easy rises, where it tracks to about "
+                "5e-5 rad s and any residual is felt",
+           "c": "(c) for the MVS with two muscles: its seeds lose to the table on up to half the conditions (the "
+                "easy rises and the edge of recruitment), which offsets their gain on the hard ones",
+           "d": "(d): the residual tracks better than any member of the table family and pays a little "
+                "efficiency for it, so it is compared with the family's most accurate member"}
+    notes = [why[k] for k in ("b", "c", "d") if k in missed or (k == "b" and "e" in missed)]
+    miss_line = ([f"Not met, measured above; why (docs/learned-control.md): {'; '.join(notes)}."] if notes else [])
+    return ["**The best learned groups against the learned-control targets** (every seed: "
+            "[learned control](docs/learned-control.md)):", "", *body, "", *[f"- {c}" for c in checks],
+            *[f"- {m}" for m in miss_line], ""]
 
 
 def targets_markdown(entry: Mapping[str, Any], units: str, only: Mapping[str, str] | None = None) -> list[str]:
@@ -616,7 +653,7 @@ def readme_block(report: Mapping[str, Any]) -> str:
         lines += [f"**{units} muscles** ({len(entry['conditions'])} test conditions; mean over them):", "",
                   rung_table(entry), "", f"With {units} muscles {verdict(entry)}", ""]
         lines += [f"- {s}" for s in learned_sentences(entry)] + [""]
-        lines += targets_markdown(entry, units, best_groups(entry))
+    lines += readme_targets(report)
     if "reference_case" in report:
         ref = report["reference_case"]
         lines += ["**The reference case** (20 deg, 2.2 kg), where the study states the ORV's edge (finding 1):", "",
