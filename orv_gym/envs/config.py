@@ -239,7 +239,7 @@ class EnvConfig:
             # in threshold mode the action is k_th, and the direct mode runs no baseline
             if self.action_mode != "residual":
                 raise ValueError(f"kth={KTH_FROM_TABLE!r} needs action_mode='residual', got {self.action_mode!r}")
-        elif not (_is_real(self.kth) and math.isfinite(self.kth) and 0.0 < self.kth <= 1.0):
+        elif not (_is_real(self.kth) and math.isfinite(float(self.kth)) and 0.0 < float(self.kth) <= 1.0):
             raise ValueError(f"kth must be in (0, 1] or {KTH_FROM_TABLE!r}, got {self.kth!r}")
         else:
             self._set("kth", float(self.kth))

@@ -76,7 +76,9 @@ def group_targets(rows: Sequence[Mapping[str, Any]], seeds: Mapping[int, str], v
         raise ValueError(f"the table {table_label!r} has no {valve} row on {len(missing)} conditions, "
                          f"e.g. {missing[0]}")
     r_table = np.array([row_return(table[c]) for c in conditions])
-    per_seed, gains, mean_returns = [], [], []
+    per_seed: list[dict[str, Any]] = []
+    gains: list[np.ndarray] = []
+    mean_returns: list[np.ndarray] = []
     for s, label in sorted(seeds.items()):
         mine = _by_condition(rows, label, valve)
         lost = [c for c in conditions if c not in mine]
