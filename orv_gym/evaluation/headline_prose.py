@@ -46,7 +46,7 @@ the IAE target at matched efficiency (<= {iae_target} x). Every ORV seed is with
 recipe normalizes the tracking reward per task: with the env's absolute
 reward its seeds lost up to {absolute_worst_seed} x on easy one-muscle rises. The MVS misses
 that bound (worst seed {mvs_worst_seed} x, on rises at the edge of recruitment). With
-bundles of three muscles the learned gain shrinks (IAE at matched
+three muscles the schedules' gain over the frontier shrinks (IAE at matched
 efficiency ORV {orv_units3} x, MVS {mvs_units3} x, {units3_seeds} seeds each), and so does the ORV's edge
 over the MVS. What the structure is worth, the targets, every seed and the
 figures: [learned control](docs/learned-control.md); faults and randomized
