@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The evaluations behind the learned-control results, from the shipped models (agents/models/), -v1 envs:
-#   bash agents/evaluate_learned.sh        (every part below, about 25-35 minutes on 2 cores)
+#   bash agents/evaluate_learned.sh        (every part below)
 #   bash agents/evaluate_learned.sh test reference     (only the parts named: test generalization reference reference_case units3 robustness)
 # 1. test: every seed of every learned group (the k_th schedules, the recipe comparison, residual and direct)
 #    on the held-out test grid, against the best fixed k_th of each
