@@ -91,6 +91,8 @@ class MuscleArmEnv(gym.Env):
         self.max_episode_seconds = self.period_range[1] + self.hold_s
         self._max_agent_steps = int(math.ceil(round(self.max_episode_seconds / self.agent_dt, 6)))
         self._kth_table = self._load_kth_table() if self.kth == KTH_FROM_TABLE else None
+        # its objective on every tuning point, computed once rather than at every reset
+        self._kth_objective = None if self._kth_table is None else self._kth_table.objective()
         self._allocate_run_time_state()
 
     def _load_kth_table(self):
@@ -169,7 +171,11 @@ class MuscleArmEnv(gym.Env):
         self._scale[:] = error_scale(self._p_plant, self.solver.tolerance, self.solver.method)
         self._h_first[0] = np.inf
         # kth="table": the per-task table's k_th for this task (its own objective, the env's default weights)
-        self._episode_kth = kth = self.kth if self._kth_table is None else self._kth_table.choose(rise, mass)
+        if self._kth_table is None:
+            kth = self.kth
+        else:
+            kth = float(self._kth_table.kth[self._kth_table.choose_index(rise, mass, objective=self._kth_objective)])
+        self._episode_kth = kth
         self._controller = BaselineController(
             model, self.version.baseline_settings(kth, self.controller), self.control_dt,
             task.initial_angle_rad, task.rise_rad, period,
