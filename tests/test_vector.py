@@ -66,6 +66,29 @@ def test_batched_equals_separate_envs_bit_for_bit(env_id, mode, units):
     assert ends >= n  # several episodes, so autoresets were exercised
 
 
+@pytest.mark.parametrize("env_id", IDS)
+def test_batched_terminations_equal_separate_envs(env_id):
+    """Full-vent actions on half the arms end their episodes (failure reward) while the others go on."""
+    n, steps = 4, 220  # the venting arms leave the window after about 195 steps
+    kwargs = {"action_mode": "direct", "dtheta_deg": 45.0, "mass_kg": 2.2}
+    venv = gym.make_vec(env_id, num_envs=n, **kwargs)
+    actions = np.zeros((steps, n) + venv.single_action_space.shape, np.float32)
+    actions[:, ::2] = -1.0  # sub-envs 0 and 2 vent and fall out of the muscle window
+    obs, _ = venv.reset(seed=3)
+    obs0, expected = _separate_rollout(env_id, n, 3, actions, **kwargs)
+    assert np.array_equal(obs, obs0)
+    terminations = 0
+    for k in range(steps):
+        obs, rew, term, trunc, info = venv.step(actions[k])
+        for i in range(n):
+            o, r, te, tr, inf = expected[k][i]
+            assert np.array_equal(obs[i], o) and rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
+            assert info["status_code"][i] == inf["status_code"], (k, i)
+        terminations += int(term.sum())
+        assert not term[1::2].any()
+    assert terminations >= 2
+
+
 def test_vector_api_shapes_dtypes_and_seeding():
     venv = gym.make_vec(MVS, num_envs=4)
     obs, info = venv.reset(seed=0)

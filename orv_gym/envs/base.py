@@ -122,6 +122,7 @@ class MuscleArmEnv(gym.Env):
         )
         self._C = self._buffers.shared
         self.bind_block(self._buffers.block)
+        self._env_step = K.KERNELS[int(self._C[K.C_METHOD])].env_step  # the compiled step of this env's loop
         self._noise_std = np.array([self.obs_noise["angle_rad"], self.obs_noise["pressure_pa"]]
                                    + [self.obs_noise["pressure_pa"]] * self.n_units)
         self._k = 0
@@ -277,7 +278,7 @@ class MuscleArmEnv(gym.Env):
         a = check_actions(action, self.action_space.shape)
         m = self.prepare_step()
         obs = np.empty(self._obs_size, dtype=np.float32)
-        status = K.KERNELS[int(self._C[K.C_METHOD])].env_step(self._F, self._C, a, obs, m, self._k)
+        status = self._env_step(self._F, self._C, a, obs, m, self._k)
         return self.finish_step(status, obs)
 
     # ------------------------------------------------------------------ step interface (shared with envs/vector.py)
@@ -296,6 +297,11 @@ class MuscleArmEnv(gym.Env):
         for name, view in self._buffers.views(block).items():
             setattr(self, "_" + name, view)
         self._buffers.block = self._F = block
+
+    def bind_last_observation(self, row: np.ndarray) -> None:
+        """Keep the last observation in ``row`` (a row of the batched env's stack), its current value copied in."""
+        row[:] = self._last_obs
+        self._last_obs = row
 
     def end_episode(self) -> None:
         """Mark the episode as over (the batched env's ``max_episode_steps``): the next step needs a reset."""
@@ -317,8 +323,8 @@ class MuscleArmEnv(gym.Env):
 
     def finish_step(self, status: int, obs: np.ndarray, want_info: bool = True):
         """Bookkeeping after the compiled step (the batched env builds its infos batched: ``want_info=False``)."""
-        sig = self._sig
-        self._k += int(sig[K.SIG_CONTROL_STEPS])
+        s = self._sig.tolist()  # one conversion for the bookkeeping, the reward and the info
+        self._k += int(s[K.SIG_CONTROL_STEPS])
         self._steps += 1
         terminated = status != 0
         truncated = (not terminated) and self._k >= self._total_steps
@@ -327,12 +333,12 @@ class MuscleArmEnv(gym.Env):
         else:
             self._last_obs[:] = obs
         w = self.reward_weights
-        reward = -(w.tracking_per_rad_s * float(sig[K.SIG_STEP_IAE]) + w.energy_per_j * float(sig[K.SIG_E_SUPPLY]))
+        reward = -(w.tracking_per_rad_s * s[K.SIG_STEP_IAE] + w.energy_per_j * s[K.SIG_E_SUPPLY])
         if terminated:
             reward -= w.failure
         if not math.isfinite(reward):
             reward = -w.failure
-        info = self._info() if want_info else None
+        info = self._info(s) if want_info else None
         if terminated or truncated:
             self._needs_reset = True
         if self.render_mode == "human":
@@ -371,9 +377,13 @@ class MuscleArmEnv(gym.Env):
         s[K.N_SIG:K.N_SIG + n] = self._p_true
         s[K.N_SIG + n:K.N_SIG + n + ns] = self._y[L.state_slices(n, ns)["spool"]]
 
-    def _info(self) -> dict[str, Any]:
-        """This instant's info: the step entries (status_code included) and the episode's constant ones."""
-        return step_info(self._sig, self._k * self.control_dt, self.n_units, self.n_spools, self._info_template)
+    def _info(self, signals: list[float] | None = None) -> dict[str, Any]:
+        """This instant's info: the step entries (status_code included) and the episode's constant ones.
+
+        ``signals``: the signal vector as a list, if the caller has converted it already.
+        """
+        return step_info(self._sig, self._k * self.control_dt, self.n_units, self.n_spools, self._info_template,
+                         signals)
 
     # ------------------------------------------------------------------ render
     def render(self):
@@ -398,6 +408,7 @@ class MuscleArmEnv(gym.Env):
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        state.pop("_env_step", None)  # a compiled closure: looked up again on load
         # the run-time arrays are views into one block: pickle the block, rebuild the views on load
         for name in K.FIELDS:
             state.pop("_" + name, None)
@@ -407,3 +418,4 @@ class MuscleArmEnv(gym.Env):
     def __setstate__(self, state):
         self.__dict__.update(state)
         self.bind_block(self._buffers.block)
+        self._env_step = K.KERNELS[int(self._C[K.C_METHOD])].env_step

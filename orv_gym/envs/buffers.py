@@ -95,6 +95,12 @@ def check_actions(actions: Any, shape: tuple[int, ...], batched: bool = False) -
 
     A single env also takes a flat sequence of the right size.
     """
+    if (not batched and type(actions) is np.ndarray and actions.shape == shape and actions.dtype.kind == "f"
+            and actions.size <= 16):
+        # the common case (a policy's float array of the right shape): one conversion, one finite check
+        a = actions.astype(np.float64, copy=False)
+        if math.isfinite(sum(a.tolist())) and a.flags.c_contiguous:
+            return a
     what = "actions" if batched else "action"
     raw = np.asarray(actions)
     if raw.dtype.kind not in "biuf":
@@ -142,16 +148,18 @@ def info_template(episode: dict[str, Any]) -> dict[str, Any]:
     return {**dict.fromkeys(STEP_KEYS), **episode}
 
 
-def step_info(sig: np.ndarray, time_s: float, n: int, ns: int, template: dict[str, Any]) -> dict[str, Any]:
+def step_info(sig: np.ndarray, time_s: float, n: int, ns: int, template: dict[str, Any],
+              signals: list[float] | None = None) -> dict[str, Any]:
     """One env's info: ``template`` (:func:`info_template`) with the step entries from its signal vector.
 
     Numpy scalars (np.float64; np.int64 for recruitment_state, control_steps and status_code;
     np.bool_ for priming) and float64 arrays of n, ns, ns entries. The kernel writes the step's
-    status into the signals (0 after a reset), so status_code comes from there too.
+    status into the signals (0 after a reset), so status_code comes from there too. ``signals``:
+    ``sig.tolist()``, if the caller has it.
     """
     b = K.N_SIG
     # one tolist() and np.float64 of each Python float: cheaper than indexing the array per key
-    s = sig.tolist()
+    s = sig.tolist() if signals is None else signals
     tail = sig[b:b + n + 2 * ns].copy()  # one copy, three views of it
     f64 = np.float64
     steps = int(s[K.SIG_CONTROL_STEPS])

@@ -132,8 +132,13 @@ class MuscleArmVectorEnv(VectorEnv):
         self._probe_s = [0.0, 0.0]
         # every sub-env's run-time arrays live in one block: stack the blocks, rebind the sub-envs to the rows
         self._F = np.stack([env.buffers.block for env in self.envs])
+        self._last_obs = np.zeros_like(self._obs)
         for i, env in enumerate(self.envs):
             env.bind_block(self._F[i])
+            env.bind_last_observation(self._last_obs[i])
+        self._total_steps = np.zeros(self.num_envs, dtype=np.int64)  # each sub-env's episode length (its reset)
+        self._weights_of: list[Any] = []  # the sub-envs' reward weights the arrays below were built from
+        self._weights = np.zeros((3, self.num_envs))
         self._C = first.buffers.shared
         self._sig = slice(*first.buffers.offsets["sig"])
         self._episode = EpisodeColumns(self.num_envs)
@@ -167,6 +172,7 @@ class MuscleArmVectorEnv(VectorEnv):
     def _reset_one(self, i: int, seed=None, options=None):
         obs, info = self.envs[i].reset(seed=seed, options=options)  # fills its rows of the stacked blocks
         self._elapsed[i] = 0
+        self._total_steps[i] = self.envs[i]._total_steps
         self._episode.set_row(i, info)
         return obs, info
 
@@ -175,10 +181,6 @@ class MuscleArmVectorEnv(VectorEnv):
         if not self._reset_done:
             raise RuntimeError("call reset() (of every sub-env) before step()")
         a = check_actions(actions, self.action_space.shape, batched=True)
-        n_envs = self.num_envs
-        rewards = np.zeros(n_envs)
-        terminated = np.zeros(n_envs, dtype=bool)
-        truncated = np.zeros(n_envs, dtype=bool)
         active = self._active
         active[:] = True
         reset_infos: list[tuple[int, dict]] = []
@@ -191,32 +193,14 @@ class MuscleArmVectorEnv(VectorEnv):
         elif self.autoreset_mode == AutoresetMode.DISABLED and np.any(self._autoreset):
             waiting = np.nonzero(self._autoreset)[0].tolist()
             raise RuntimeError(f"sub-env(s) {waiting} need a reset (autoreset disabled)")
-        for i, env in enumerate(self.envs):
-            if active[i]:
-                try:
-                    self._m[i] = env.prepare_step()
-                except RuntimeError:
-                    raise RuntimeError(f"sub-env {i} must be reset before stepping") from None
-                self._k0[i] = env.control_instant
+        self._prepare_active(active)
         self._step_kernel(active, a)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        rewards, terminated, truncated = self._finish_active(active)
         finals: list[tuple[int, np.ndarray, dict]] = []
-        status = self._status.tolist()
-        for i, env in enumerate(self.envs):
-            if not active[i]:
-                continue
-            self._elapsed[i] += 1
-            limit_hit = self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps
-            # the final info of a same-step reset is needed as a dict; every other info is built batched below
-            obs_i, rewards[i], terminated[i], truncated[i], info = env.finish_step(
-                status[i], self._obs[i], want_info=same_step
-            )
-            self._obs[i] = obs_i
-            if limit_hit:
-                truncated[i] = truncated[i] or not terminated[i]
-                env.end_episode()
-            if same_step and (terminated[i] or truncated[i]):
-                finals.append((i, obs_i.copy(), info))
+        if same_step:
+            for i in np.flatnonzero(terminated | truncated).tolist():
+                finals.append((i, self._obs[i].copy(), self.envs[i]._info()))
         infos = self._batched_info(active)
         for i, obs_i, info in finals:
             infos = self._add_info(infos, {"final_obs": obs_i, "final_info": info}, i)
@@ -227,6 +211,74 @@ class MuscleArmVectorEnv(VectorEnv):
             infos = self._add_info(infos, info, i)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _prepare_active(self, active: np.ndarray) -> None:
+        """The single env's ``prepare_step`` for every active sub-env, batched: control periods and start instants.
+
+        Same checks, the same ``m`` and ``k0``, and the same sensor-noise draws (each from its sub-env's
+        ``np_random``, in sub-env order) as N calls of it, without a Python call per sub-env.
+        """
+        envs = self.envs
+        rows = np.flatnonzero(active).tolist()
+        for i in rows:
+            if envs[i]._needs_reset:
+                raise RuntimeError(f"sub-env {i} must be reset before stepping")
+        self._k0[:] = [env._k for env in envs]
+        np.minimum(envs[0].control_steps_per_action, self._total_steps - self._k0, out=self._m)
+        if envs[0]._noise_on:
+            m = self._m.tolist()
+            for i in rows:
+                envs[i]._draw_noise(m[i] + 1)
+
+    def _reward_weights(self) -> np.ndarray:
+        """Rows (tracking, energy, failure) of the sub-envs' reward weights (rebuilt when one was replaced)."""
+        current = [env.reward_weights for env in self.envs]
+        if len(current) != len(self._weights_of) or any(a is not b for a, b in zip(current, self._weights_of)):
+            self._weights = np.array([[w.tracking_per_rad_s for w in current], [w.energy_per_j for w in current],
+                                      [w.failure for w in current]])
+            self._weights_of = current
+        return self._weights
+
+    def _finish_active(self, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The single env's ``finish_step`` for every active sub-env, batched: (rewards, terminated, truncated).
+
+        The same bookkeeping (control instant, step count, the last observation kept or repeated) and the
+        same rewards bit for bit: the same float64 operations in the same order, on arrays. Inactive rows
+        (reset in this call) get zeros and ``False``.
+        """
+        envs = self.envs
+        sig = self._F[:, self._sig]
+        status = self._status
+        k_new = self._k0 + sig[:, K.SIG_CONTROL_STEPS].astype(np.int64)
+        terminated = active & (status != 0)
+        truncated = active & ~terminated & (k_new >= self._total_steps)
+        not_finite = active & (status >= 2)
+        kept = active & ~not_finite
+        self._last_obs[kept] = self._obs[kept]
+        self._obs[not_finite] = self._last_obs[not_finite]  # the state is not finite: repeat the last observation
+        track, energy, failure = self._reward_weights()
+        rewards = -(track * sig[:, K.SIG_STEP_IAE] + energy * sig[:, K.SIG_E_SUPPLY])
+        rewards[terminated] -= failure[terminated]
+        bad = ~np.isfinite(rewards)
+        rewards[bad] = -failure[bad]
+        rewards[~active] = 0.0
+        k_list = k_new.tolist()
+        for i in np.flatnonzero(active).tolist():
+            env = envs[i]
+            env._k = k_list[i]
+            env._steps += 1
+        self._elapsed[active] += 1
+        if self.max_episode_steps is not None:
+            limit_hit = active & (self._elapsed >= self.max_episode_steps)
+            truncated |= limit_hit & ~terminated
+        else:
+            limit_hit = np.zeros_like(active)
+        for i in np.flatnonzero(terminated | truncated | limit_hit).tolist():
+            envs[i].end_episode()
+        if envs[0].render_mode == "human":
+            for i in np.flatnonzero(active).tolist():
+                envs[i].render()
+        return rewards, terminated, truncated
 
     def _step_kernel(self, active: np.ndarray, actions: np.ndarray) -> None:
         """One call of the serial or the parallel kernel (see ``parallel``), timing it while probing."""
