@@ -36,8 +36,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .compiled import compiled
 from .model import layout as L
 from .model.arm import load_torque
 from .model.muscle import active_area
@@ -81,7 +81,7 @@ N_CTRL_STATE_BASE = 5
 _DP_FLOOR = 1.0e3  # Pa, keeps the orifice inversion finite near saturation
 
 
-@njit(cache=True)
+@compiled
 def required_pressure(t, cp, p):
     """(P_req, Q_req) from the inverse ideal plant along the reference at time t."""
     ref, ref_rate, ref_acc = half_cosine(t, cp[C_REF_INITIAL], cp[C_REF_RISE], cp[C_REF_PERIOD])
@@ -96,7 +96,7 @@ def required_pressure(t, cp, p):
     return torque / lever / area, area * lever * ref_rate
 
 
-@njit(cache=True)
+@compiled
 def required_opening(t, k, zero_share, supply_p, cp, p, cross_p=-1.0):
     """Spool opening x_v,req of the controlled unit (m), spec 6.3.
 
@@ -130,7 +130,7 @@ def required_opening(t, k, zero_share, supply_p, cp, p, cross_p=-1.0):
     return min(max(x_v, -width), width)
 
 
-@njit(cache=True)
+@compiled
 def spool_voltage(s0, s1, s2, direction, p):
     """Invert the spool dynamics (spec 3.2) for target position, velocity, acceleration.
 
@@ -146,7 +146,7 @@ def spool_voltage(s0, s1, s2, direction, p):
     return 100.0 * pos / (p[L.P_KV] * x_max)
 
 
-@njit(cache=True)
+@compiled
 def _direction(cs, j, target, reversal):
     """Inverse play operator: the direction the target last moved in (+1 / -1).
 
@@ -175,7 +175,7 @@ def _direction(cs, j, target, reversal):
     return direction
 
 
-@njit(cache=True)
+@compiled
 def _priming_offset(primed_pressure, taut, cp, p):
     width = p[L.P_XMAX]
     if taut < 0.5:
@@ -184,7 +184,7 @@ def _priming_offset(primed_pressure, taut, cp, p):
     return min(max(off, -width), cp[C_FILL] * width)
 
 
-@njit(cache=True)
+@compiled
 def _unit_of(logical, skip):
     """Physical unit of logical unit ``logical`` when unit ``skip`` is out of the order (-1: none)."""
     if skip >= 0 and logical >= skip:
@@ -192,13 +192,13 @@ def _unit_of(logical, skip):
     return logical
 
 
-@njit(cache=True)
+@compiled
 def _share(p_req, k, ps):
     """The controlled unit's nominal pressure share P_req - (k-1) P_s, within [0, P_s]."""
     return min(max(p_req - (k - 1) * ps, 0.0), ps)
 
 
-@njit(cache=True)
+@compiled
 def _referred_gain(supply_side, ps, share, pk, p_below, cp, p):
     """Factor (<= 1) that refers the study's PI gains to the controlled port's flow gain (corrected law).
 
@@ -223,7 +223,7 @@ def _referred_gain(supply_side, ps, share, pk, p_below, cp, p):
     return min(1.0, math.sqrt(cp[C_GAIN_REF_DROP]) / g)
 
 
-@njit(cache=True)
+@compiled
 def baseline_command(t, angle, supply_p, muscle_p, cp, p, cs, u):
     """Valve commands (V) into ``u``; updates controller state ``cs``.
 

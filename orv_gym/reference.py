@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .compiled import compiled
 
 
-@njit(cache=True)
+@compiled
 def half_cosine(t, initial, rise, period):
     """(theta_ref, theta_ref', theta_ref'') at time t."""
     if t <= 0.0:

@@ -15,8 +15,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
-from numba import njit
-
+from ..compiled import compiled
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
 from ..integrate.fast import METHODS, advance_method
 from ..model import layout as L
@@ -87,7 +86,7 @@ PERIOD_SCALE = 0.5  # s
 MASS_SCALE = 2.2  # kg
 
 
-@njit(cache=True)
+@compiled
 def baseline_flags(t, supply_p, cp, p):
     """The baseline's (recruitment state k, priming flag) at time t, from the reference alone.
 
@@ -106,7 +105,7 @@ def baseline_flags(t, supply_p, cp, p):
     return k, priming
 
 
-@njit(cache=True)
+@compiled
 def apply_due_faults(t, p):
     """Start a pending muscle leak / payload step whose time has come (they live in the plant vector)."""
     if t >= p[L.P_FAULT_ONSET] - 1e-12:
@@ -118,7 +117,7 @@ def apply_due_faults(t, p):
         p[L.P_PAYLOAD_TIME] = math.inf
 
 
-@njit(cache=True)
+@compiled
 def measure(y, p_plant, pressures, noise, j, noise_on):
     """Sensor readings (angle, supply pressure, muscle pressures) with the j-th noise draw."""
     n = pressures.shape[0]
@@ -133,7 +132,7 @@ def measure(y, p_plant, pressures, noise, j, noise_on):
     return angle, supply
 
 
-@njit(cache=True)
+@compiled
 def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
     """Agent action in [-1, 1] (clipped here) -> valve volts, volt offsets, or k_th (returned)."""
     lo = cp[C_U_MIN]
@@ -150,13 +149,13 @@ def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
     return kth
 
 
-@njit(cache=True, inline="always")  # one slice: inlined, not compiled once per field index (a literal)
+@compiled(inline="always")  # one slice: inlined, not compiled once per field index (a literal)
 def _field(F, C, k):
     """Field k of the per-env block F (1-D view)."""
     return F[int(C[C_FIELDS + k]):int(C[C_FIELDS + k + 1])]
 
 
-@njit(cache=True)
+@compiled
 def env_step(F, C, action, obs, m, k0, method):
     """One ``env.step`` on the env's block ``F`` with the shared settings ``C`` (envs/buffers.py).
 
@@ -205,7 +204,7 @@ def env_step(F, C, action, obs, m, k0, method):
     return status
 
 
-@njit(cache=True)
+@compiled
 def observe(F, C, t, obs):
     """The observation at control time t from the block's current state (reset uses it)."""
     o = C_FIELDS + len(FIELDS) + 1
@@ -238,11 +237,11 @@ def _step_kernels(method: int) -> StepKernels:
     what the threaded batch (:func:`_threaded`) runs on.
     """
 
-    @njit(cache=True, nogil=True)
+    @compiled(nogil=True)
     def env_step_for(F, C, action, obs, m, k0):
         return env_step(F, C, action, obs, m, k0, method)
 
-    @njit(cache=True, nogil=True)
+    @compiled(nogil=True)
     def step_batch_for(active, F, C, actions, obs, m, k0, status):
         # env_step for every active sub-env (row i of F, actions, obs, m, k0, status), one after another
         for i in range(F.shape[0]):
@@ -302,7 +301,7 @@ def _threaded(step_batch_for: Callable[..., None]) -> Callable[..., None]:
 KERNELS = tuple(_step_kernels(code) for code in range(len(METHODS)))
 
 
-@njit(cache=True, inline="always")
+@compiled(inline="always")
 def run_agent_step(
     y, quad, action_v, mode, kth_action, m, k0, dt, task,
     p_plant, p_model, cp, cs, scale, h_first, h_max, ws, jac, wrr, piv, wss,
@@ -385,7 +384,7 @@ def run_agent_step(
     return status
 
 
-@njit(cache=True)
+@compiled
 def build_observation(
     y, t, task, err_state, preview, p_plant, p_model, cp, noise, noise_on, pressures, obs, lo, hi, supply_scale,
 ):

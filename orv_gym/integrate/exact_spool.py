@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from ..compiled import compiled
 from ..model import layout as L
 from ..model.plain import plain
 from ..model.system import evaluate, ledger_jacobian_offset
@@ -28,7 +27,7 @@ from .rosenbrock import (
 from .spool import spool_exact_advance
 
 
-@njit(cache=True, inline="always")
+@compiled(inline="always")
 def known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, wss, tmp, work, n, ns, i_s):
     """The two ROS2 stages of a substep with the spools a known input (their states at t + h in ``sp``).
 
@@ -56,7 +55,7 @@ def known_spool_stages(y, u, h, p, f0, k1, k2, ystage, sp, g1, jac, wrr, piv, ws
         ystage[r] = 0.0
 
 
-@njit(cache=True)
+@compiled
 def next_port_edge(s0, s1, width, lo_edge, hi_edge):
     """The first port edge (a multiple of the port width in [lo_edge, hi_edge]) strictly past s0 towards s1, or NaN.
 
@@ -75,7 +74,7 @@ def next_port_edge(s0, s1, width, lo_edge, hi_edge):
     return math.nan
 
 
-@njit(cache=True)
+@compiled
 def _spool_at(y, u_j, tau, p, sc_j, sw, j, ns, i_s, out):
     """Spool j's state ``tau`` after the state ``y`` (exact where linear), into ``out`` (3)."""
     out[0] = y[i_s + j]
@@ -86,7 +85,7 @@ def _spool_at(y, u_j, tau, p, sc_j, sw, j, ns, i_s, out):
     spool_exact_advance(out, u_j, tau, p, sc_j, tau, sw)
 
 
-@njit(cache=True)
+@compiled
 def _time_to_edge(y, u_j, h, s_end, j, edge, p, sc_j, sw, ns, i_s, buf):
     """When in (0, h] spool j reaches ``edge``: Illinois regula falsi on the exact spool, the far side's end.
 
@@ -125,7 +124,7 @@ def _time_to_edge(y, u_j, h, s_end, j, edge, p, sc_j, sw, ns, i_s, buf):
     return t_hi
 
 
-@njit(cache=True)
+@compiled
 def error_norm_volumes(e, scale, n, i_s, ns):
     """Max-norm of the (unfiltered) error estimate on the arm, the fluid volumes and the power unit.
 
@@ -149,7 +148,7 @@ def error_norm_volumes(e, scale, n, i_s, ns):
     return err
 
 
-@njit(cache=True, inline="always")  # into fast.advance_method's one compiled version (see there)
+@compiled(inline="always")  # into fast.advance_method's one compiled version (see there)
 def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """:func:`advance` with exact spools, substeps that end at port edges, and error control off the spools.
 
@@ -233,7 +232,7 @@ def advance_exact_spool(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, 
     return final_status(y, status, steps)
 
 
-@njit(cache=True)
+@compiled
 def exact_spool_tail_size(n_spools):
     """Scratch at the workspace's tail for :func:`advance_exact_spool`."""
     return 6 * n_spools + 39

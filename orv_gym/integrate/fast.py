@@ -20,10 +20,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from ..compiled import OPTIONS, compiled
 from ..model import layout as L
 from ..model.system import work_size
 from .exact_spool import advance_exact_spool, exact_spool_tail_size
@@ -130,7 +131,7 @@ def advance_method(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wr
 # one compiled version per loop, the loop inlined into it (the loops are inline="always"): the env
 # kernels' chain has no separate layer for the loop, whose code numba would otherwise optimize and
 # emit again in every library that calls it (each library holds a copy of all it calls)
-@overload(advance_method, jit_options={"cache": True})
+@overload(advance_method, jit_options=dict(OPTIONS))
 def _advance_method_overload(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     if not isinstance(method, types.IntegerLiteral) or not 0 <= method.literal_value < len(LOOPS):
         raise TypingError(f"advance_method: the method must be a constant METHOD_* code, got {method}")
@@ -145,7 +146,7 @@ def _advance_method_overload(method, y, quad, u, dt, h_max, h_first, p, scale, w
 def _loop_entry(method: int):
     """A Python-callable compiled :func:`advance_method` for loop ``method``: the env kernels' compiled loop."""
 
-    @njit(cache=True, nogil=True)
+    @compiled(nogil=True)
     def advance_loop(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
         return advance_method(method, y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss)
 

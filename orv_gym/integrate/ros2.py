@@ -7,8 +7,7 @@ control and its measured accuracy.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..compiled import compiled
 from ..model import layout as L
 from ..model.arm import bundle_contraction
 from ..model.muscle import active_area, volume
@@ -28,7 +27,7 @@ from .rosenbrock import (
 )
 
 
-@njit(cache=True)
+@compiled
 def error_norm(y, e, p, scale, n):
     """Max-norm of the (filtered) local error estimate ``e`` against ``scale``.
 
@@ -60,7 +59,7 @@ def error_norm(y, e, p, scale, n):
     return err
 
 
-@njit(cache=True, inline="always")
+@compiled(inline="always")
 def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, work):
     """One ROS2 step of size h from y: fills k1, k2 (state) and g0, g1 (ledger rates)."""
     N = y.shape[0]
@@ -82,7 +81,7 @@ def _ros2_step(y, u, h, p, f0, k1, k2, ystage, g0, g1, jac, wrr, piv, wss, tmp, 
     return status
 
 
-@njit(cache=True, inline="always")  # into fast.advance_method's one compiled version (see there)
+@compiled(inline="always")  # into fast.advance_method's one compiled version (see there)
 def advance(y, quad, u, dt, h_max, h_first, p, scale, ws, jac, wrr, piv, wss):
     """Advance state ``y`` and ledgers ``quad`` by ``dt`` with inputs ``u`` held; in place.
 

@@ -27,8 +27,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from ..compiled import compiled
 from ..model import layout as L
 from ..model.system import N_LEDGER_ROWS
 
@@ -37,7 +36,7 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 STATUS_NONFINITE = L.STATUS_NON_FINITE
 
 
-@njit(cache=True)
+@compiled
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a small dense matrix (solved by :func:`solve_w`)."""
     n = a.shape[0]
@@ -67,7 +66,7 @@ def lu_factor(a, piv):
                 a[r, k] = 0.0
 
 
-@njit(cache=True)
+@compiled
 def project_on_stops(y, p):
     """Inelastic mechanical stops: spool end stops and the bench load's rest stop."""
     n = int(p[L.P_N_UNITS])
@@ -97,7 +96,7 @@ def project_on_stops(y, p):
             y[1] = 0.0
 
 
-@njit(cache=True)
+@compiled
 def factor_w(jac, h, n, ns, wrr, piv, wss):
     """Factor W = I - gamma h J using its block-triangular structure.
 
@@ -146,7 +145,7 @@ def factor_w(jac, h, n, ns, wrr, piv, wss):
         wss[j, 8] = (a00 * a11 - a01 * a10) * inv
 
 
-@njit(cache=True)
+@compiled
 def solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp, spool_known=False):
     """Solve W x_new = x in place: spool blocks first, then the rest (LU written out).
 
@@ -194,7 +193,7 @@ def solve_w(jac, h, n, ns, wrr, piv, wss, x, tmp, spool_known=False):
         x[ra] = tmp[a]
 
 
-@njit(cache=True)
+@compiled
 def advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N):
     """The ROS2 update of the state and the ledgers from the two stages of one substep.
 
@@ -221,7 +220,7 @@ def advance_state_and_ledgers(y, quad, k1, k2, g0, g1, work, o_lj, h, N):
         y[r] += h * (1.5 * k1[r] + 0.5 * k2[r])
 
 
-@njit(cache=True)
+@compiled
 def put_spools(y, sp, i_s, ns):
     """Spool states (s, s', h per spool, in ``sp``) into the state vector's spool blocks."""
     for j in range(ns):
@@ -230,13 +229,13 @@ def put_spools(y, sp, i_s, ns):
         y[i_s + 2 * ns + j] = sp[3 * j + 2]
 
 
-@njit(cache=True)
+@compiled
 def substep_bounds(dt, h_max, h_first):
     """(smallest substep, first substep to try) of a control period ``dt``: h_first[0] carries over, <= h_max."""
     return dt * 1e-6, min(h_first[0], h_max, dt)
 
 
-@njit(cache=True)
+@compiled
 def accept_substep(y, quad, k1, k2, g0, g1, work, o_lj, h, p, sp, i_s, ns_given, status, substep_status):
     """Take an accepted substep of size h; returns the period's worst status with the substep's.
 
@@ -251,7 +250,7 @@ def accept_substep(y, quad, k1, k2, g0, g1, work, o_lj, h, p, sp, i_s, ns_given,
     return max(status, substep_status)
 
 
-@njit(cache=True)
+@compiled
 def stage_views(ws, N):
     """The stage scratch at the workspace's head: f0, k1, k2, ystage, tmp (N each), g0, g1 (ledger rates)."""
     q = L.N_QUAD
@@ -259,26 +258,26 @@ def stage_views(ws, N):
             ws[5 * N + q:5 * N + 2 * q])
 
 
-@njit(cache=True)
+@compiled
 def work_start(N):
     """Where the model's work array starts in the workspace (after :func:`stage_views`)."""
     return 5 * N + 2 * L.N_QUAD
 
 
-@njit(cache=True)
+@compiled
 def shrunk_step(h, err, h_min):
     """The retry size after a rejected substep of error norm ``err`` > 1."""
     return max(h * max(0.2, 0.9 / math.sqrt(err)), h_min)
 
 
-@njit(cache=True)
+@compiled
 def grown_step(h, err, h_max):
     """The next size after an accepted substep of error norm ``err``."""
     grow = 2.0 if err < 0.0625 else 0.9 / math.sqrt(err)
     return min(h * grow, h_max)
 
 
-@njit(cache=True)
+@compiled
 def final_status(y, status, steps):
     """(status, steps) of a finished control period: non-finite overrides the worst model status."""
     for r in range(y.shape[0]):

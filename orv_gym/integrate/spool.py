@@ -9,14 +9,13 @@ check (tests/test_exact_spool.py).
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..compiled import compiled
 from ..model import layout as L
 from ..model.valves import TANH_SATURATION, dahl_rate, hysteresis_sign, spool_acceleration, spool_linear_response
 from .rosenbrock import GAMMA, grown_step, shrunk_step
 
 
-@njit(cache=True)
+@compiled
 def spool_rhs(s, v, hh, u, p, f, jm):
     """One dynamic spool: f = (s', v', h') and its 3 x 3 Jacobian ``jm`` (row-major), pinned on a stop."""
     wv = p[L.P_WV]
@@ -48,7 +47,7 @@ def spool_rhs(s, v, hh, u, p, f, jm):
         jm[8] = -abs(v) / travel
 
 
-@njit(cache=True)
+@compiled
 def inv3(jm, g, w):
     """w = (I - g J)^-1 for the 3 x 3 row-major ``jm``."""
     a00 = 1.0 - g * jm[0]
@@ -75,14 +74,14 @@ def inv3(jm, g, w):
     w[8] = (a00 * a11 - a01 * a10) * inv
 
 
-@njit(cache=True)
+@compiled
 def mul3(w, x0, x1, x2, out):
     out[0] = w[0] * x0 + w[1] * x1 + w[2] * x2
     out[1] = w[3] * x0 + w[4] * x1 + w[5] * x2
     out[2] = w[6] * x0 + w[7] * x1 + w[8] * x2
 
 
-@njit(cache=True)
+@compiled
 def spool_substep(state, u, h, p, sc, sw, out):
     """One 3 x 3 ROS2 substep of a dynamic spool from ``state`` into ``out``; returns its error norm."""
     f = sw[0:3]
@@ -109,7 +108,7 @@ def spool_substep(state, u, h, p, sc, sw, out):
     return err
 
 
-@njit(cache=True)
+@compiled
 def clamp_spool(state, s_min, s_max):
     """Inelastic end stops and the Dahl state's bounds, as :func:`project_on_stops`."""
     if state[0] > s_max:
@@ -126,7 +125,7 @@ def clamp_spool(state, s_min, s_max):
         state[2] = -1.0
 
 
-@njit(cache=True)
+@compiled
 def spool_try(state, u, h, H, h_min, p, sc, sw, trial, s_min, s_max):
     """One try of a 3 x 3 ROS2 substep of size h (of an interval H): (accepted, the next size to try).
 
@@ -143,7 +142,7 @@ def spool_try(state, u, h, H, h_min, p, sc, sw, trial, s_min, s_max):
     return True, grown_step(h, err, H)
 
 
-@njit(cache=True)
+@compiled
 def spool_advance(state, u, H, p, sc, h_sp, sw):
     """Advance one dynamic spool (s, s', h) in ``state`` by H with the command u held, in place.
 
@@ -171,13 +170,13 @@ def spool_advance(state, u, H, p, sc, h_sp, sw):
     return steps
 
 
-@njit(cache=True)
+@compiled
 def _saturated_motion(s, v, v_sign, v_sat, s_min, s_max):
     """The linear piece holds: moving the same way faster than the saturation speed, off the stops."""
     return v * v_sign > v_sat and s_min < s < s_max
 
 
-@njit(cache=True)
+@compiled
 def spool_exact_advance(state, u, H, p, sc, h_start, sw):
     """Advance one dynamic spool (s, s', h) by H with the command u held, in place.
 

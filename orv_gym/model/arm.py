@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ..compiled import compiled
 
 
-@njit(cache=True)
+@compiled
 def load_torque(angle, gravity_amplitude, hanging):
     """tau_load = (m g l_a + m_a g l_a / 2) cos(theta); a constant weight for the hanging load."""
     if hanging:
@@ -15,14 +15,14 @@ def load_torque(angle, gravity_amplitude, hanging):
     return gravity_amplitude * math.cos(angle)
 
 
-@njit(cache=True)
+@compiled
 def load_torque_slope(angle, gravity_amplitude, hanging):
     if hanging:
         return 0.0
     return -gravity_amplitude * math.sin(angle)
 
 
-@njit(cache=True)
+@compiled
 def bundle_contraction(angle, offset, lever):
     """x_b = x_b0 + r_p theta (the offset form of docs/model.md)."""
     return offset + lever * angle

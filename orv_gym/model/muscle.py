@@ -10,31 +10,31 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ..compiled import compiled
 
 
-@njit(cache=True)
+@compiled
 def active_area(x, l0, r0, a, b):
     """A_eff(x) = pi r0^2 [a (1 - x/l0)^2 - b] = dV/dx (m^2)."""
     z = 1.0 - x / l0
     return math.pi * r0 * r0 * (a * z * z - b)
 
 
-@njit(cache=True)
+@compiled
 def active_area_slope(x, l0, r0, a, b):
     """dA_eff/dx (m)."""
     z = 1.0 - x / l0
     return -2.0 * math.pi * r0 * r0 * a * z / l0
 
 
-@njit(cache=True)
+@compiled
 def volume(x, l0, r0, a, b):
     """V(x) = pi r0^2 l0 [b (1 - x/l0) - (a/3) (1 - x/l0)^3] (m^3)."""
     z = 1.0 - x / l0
     return math.pi * r0 * r0 * l0 * (b * z - a / 3.0 * z * z * z)
 
 
-@njit(cache=True)
+@compiled
 def pressure(fluid_volume, geometric_volume, bulk_modulus):
     """Gauge pressure of a muscle (Pa): K ln(m / V) when taut, 0 when slack.
 
@@ -45,7 +45,7 @@ def pressure(fluid_volume, geometric_volume, bulk_modulus):
     return 0.0
 
 
-@njit(cache=True)
+@compiled
 def fluid_volume_at_pressure(pressure_pa, geometric_volume, bulk_modulus):
     """Inverse of :func:`pressure` for a taut muscle."""
     return geometric_volume * math.exp(pressure_pa / bulk_modulus)

@@ -15,13 +15,15 @@ from __future__ import annotations
 from numba import types
 from numba.extending import overload
 
+from ..compiled import OPTIONS
+
 
 def plain(value):
     """``value`` itself (in compiled code: typed as a plain, non-literal value)."""
     return value
 
 
-@overload(plain, jit_options={"cache": True})
+@overload(plain, jit_options=dict(OPTIONS))
 def _plain_overload(value):
     # numba types an @overload's arguments without their literal values first (prefer_literal=False)
     if isinstance(value, types.Literal):

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from numba import njit
+from ..compiled import compiled
 
 
-@njit(cache=True)
+@compiled
 def supply_pressure(gas_volume, precharge, initial_gas_volume, atmospheric, absolute):
     """Isothermal gas: P_s = (P_si + P_atm) V_si / V_gas - P_atm (or the gauge form)."""
     if absolute:
@@ -13,7 +13,7 @@ def supply_pressure(gas_volume, precharge, initial_gas_volume, atmospheric, abso
     return precharge * initial_gas_volume / gas_volume
 
 
-@njit(cache=True)
+@compiled
 def supply_pressure_slope(gas_volume, precharge, initial_gas_volume, atmospheric, absolute):
     """dP_s/dV_gas."""
     if absolute:
@@ -21,7 +21,7 @@ def supply_pressure_slope(gas_volume, precharge, initial_gas_volume, atmospheric
     return -precharge * initial_gas_volume / (gas_volume * gas_volume)
 
 
-@njit(cache=True)
+@compiled
 def relief_flow(supply_p, crack_pressure, gain):
     """Proportional relief: opens at the crack pressure, passes the pump's flow at the set pressure."""
     if supply_p > crack_pressure:

@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..compiled import compiled
 from ..params import STRAIN_MARGIN
 from . import layout as L
 from .arm import bundle_contraction, load_torque, load_torque_slope
@@ -56,68 +57,80 @@ _W_ROWS = 17
 N_LEDGER_ROWS = 4
 
 
-@njit(cache=True)
+@compiled
 def ledger_jacobian_offset(n_units):
     return _W_ROWS * n_units + n_units * n_units
 
 
 def work_size(n_units: int) -> int:
     state_max = 4 * n_units + 5  # the MVS's state size, the larger of the two
-    return ledger_jacobian_offset(n_units) + N_LEDGER_ROWS * state_max
+    # then the gallery model's scratch (_gallery_scratch_offset): 4 rows of n
+    return ledger_jacobian_offset(n_units) + N_LEDGER_ROWS * state_max + 4 * n_units
 
 
-@njit(cache=True)
-def _gallery_side(ports, source_c, source_p, opening_row, slope_row, dp_tr, cv, n, work, supply):
-    """One gallery (supply or return side) over ``ports``: flows and derivatives into ``work``.
+@compiled
+def _gallery_scratch_offset(n_units):
+    """Where the gallery model's scratch (4 rows of n: conductances, pressures, slopes, flows) starts in ``work``."""
+    return ledger_jacobian_offset(n_units) + N_LEDGER_ROWS * (4 * n_units + 5)
+
+
+@compiled
+def _gallery_side(first, m, source_c, source_p, opening_row, slope_row, dp_tr, cv, n, work, supply):
+    """One gallery (supply or return side) over ports ``first .. first + m - 1``: flows and derivatives into ``work``.
 
     Supply side: the gallery at ``P_c`` is fed from the supply at ``source_p`` and feeds muscle ``k``
     ``Qs_k = c_v S_k g(P_c - P_k)``. Return side: it drains to the reservoir (``source_p`` = 0) and
     takes ``Qr_k = c_v R_k g(P_k - P_c)`` from muscle ``k``. ``P_c`` is the root of the gallery's mass
     balance (:func:`gallery_pressure`); its derivatives follow by implicit differentiation, so the
-    Jacobian stays exact. Adds this gallery's terms to the rows the plain orifice law fills.
+    Jacobian stays exact. Adds this gallery's terms to the rows the plain orifice law fills. Its
+    per-port scratch is rows of ``work`` (nothing allocated: the step's compiled code runs without
+    numba's reference counting).
     """
-    m = ports.shape[0]
-    cond = np.empty(m)
-    pres = np.empty(m)
+    o_g = _gallery_scratch_offset(n)
+    o_cond = o_g
+    o_pres = o_g + n
+    o_slope = o_g + 2 * n
+    o_flow = o_g + 3 * n
     o_P = _W_P * n
     for a in range(m):
-        k = ports[a]
-        cond[a] = cv * work[opening_row * n + k]
-        pres[a] = work[o_P + k]
-    pc = gallery_pressure(source_c, source_p, cond, pres, m, dp_tr)
+        k = first + a
+        work[o_cond + a] = cv * work[opening_row * n + k]
+        work[o_pres + a] = work[o_P + k]
+    pc = gallery_pressure(source_c, source_p, work[o_cond:o_cond + m], work[o_pres:o_pres + m], m, dp_tr)
     d_src = source_c * orifice_g_slope(source_p - pc, dp_tr)
-    slope = np.empty(m)
-    flow_g = np.empty(m)
     total_d = d_src
     for a in range(m):
-        slope[a] = cond[a] * orifice_g_slope(pc - pres[a], dp_tr)
-        flow_g[a] = orifice_g(pc - pres[a], dp_tr)  # g(P_c - P_k): > 0 into the muscle
-        total_d += slope[a]
+        work[o_slope + a] = work[o_cond + a] * orifice_g_slope(pc - work[o_pres + a], dp_tr)
+        work[o_flow + a] = orifice_g(pc - work[o_pres + a], dp_tr)  # g(P_c - P_k): > 0 into the muscle
+        total_d += work[o_slope + a]
     o_dQdP = _W_ROWS * n
     for a in range(m):
-        k = ports[a]
-        q = cond[a] * flow_g[a]  # into muscle k from the gallery
-        dpc_dopen = -cv * flow_g[a] / total_d  # d P_c / d opening_k
+        k = first + a
+        slope_a = work[o_slope + a]
+        flow_a = work[o_flow + a]
+        q = work[o_cond + a] * flow_a  # into muscle k from the gallery
+        dpc_dopen = -cv * flow_a / total_d  # d P_c / d opening_k
         if supply:
             work[_W_QS * n + k] += q
-            work[_W_DQDPS * n + k] += slope[a] * d_src / total_d
+            work[_W_DQDPS * n + k] += slope_a * d_src / total_d
             # d(total supply outflow) / d P_k and / d spool (column rows of the ledgers and the gas volume)
-            work[_W_DQSDP * n + k] += -d_src * slope[a] / total_d
-            work[_W_DQSDS * n + ports[0]] += -d_src * dpc_dopen * work[slope_row * n + k]
+            work[_W_DQSDP * n + k] += -d_src * slope_a / total_d
+            work[_W_DQSDS * n + first] += -d_src * dpc_dopen * work[slope_row * n + k]
         else:
             work[_W_QR * n + k] += -q
-            work[_W_DQRDP * n + k] += d_src * slope[a] / total_d
-            work[_W_DQRDS * n + ports[0]] += d_src * dpc_dopen * work[slope_row * n + k]
+            work[_W_DQRDP * n + k] += d_src * slope_a / total_d
+            work[_W_DQRDS * n + first] += d_src * dpc_dopen * work[slope_row * n + k]
         for b in range(m):
-            j = ports[b]
+            j = first + b
+            slope_b = work[o_slope + b]
             # dQ_k/dP_j = s_k (dP_c/dP_j - delta_kj), dP_c/dP_j = s_j / D
-            d = slope[a] * slope[b] / total_d - (slope[a] if a == b else 0.0)
+            d = slope_a * slope_b / total_d - (slope_a if a == b else 0.0)
             work[o_dQdP + k * n + j] += d  # q enters the muscle's net inflow with + on both sides
-            dq_dopen_j = slope[a] * (-cv * flow_g[b] / total_d) + (cv * flow_g[a] if a == b else 0.0)
+            dq_dopen_j = slope_a * (-cv * work[o_flow + b] / total_d) + (cv * flow_a if a == b else 0.0)
             work[_W_DQDS * n + k] += dq_dopen_j * work[slope_row * n + j]
 
 
-@njit(cache=True)
+@compiled
 def _gallery_flows(n, orv, Ps, cv, dp_tr, p, work):
     """Port flows of the gallery model: no direct port-to-port path, one chamber per valve side.
 
@@ -133,12 +146,10 @@ def _gallery_flows(n, orv, Ps, cv, dp_tr, p, work):
     groups = 1 if orv else n
     for g in range(groups):
         size = n if orv else 1
-        ports = np.empty(size, dtype=np.int64)
-        for a in range(size):
-            ports[a] = a if orv else g
+        first = 0 if orv else g  # the ORV's one gallery serves every port; each MVS valve its own
         # plain(): one compiled _gallery_side for both sides (a literal row index or flag would make two)
-        _gallery_side(ports, c_supply, Ps, plain(_W_S), plain(_W_DS), dp_tr, cv, n, work, plain(True))
-        _gallery_side(ports, c_return, 0.0, plain(_W_R), plain(_W_DR), dp_tr, cv, n, work, plain(False))
+        _gallery_side(first, size, c_supply, Ps, plain(_W_S), plain(_W_DS), dp_tr, cv, n, work, plain(True))
+        _gallery_side(first, size, c_return, 0.0, plain(_W_R), plain(_W_DR), dp_tr, cv, n, work, plain(False))
     for i in range(n):
         # a leak (a failed muscle) vents straight to the reservoir, beside its port
         leak = p[L.P_LEAK0 + i]
@@ -150,7 +161,7 @@ def _gallery_flows(n, orv, Ps, cv, dp_tr, p, work):
         work[_W_Q * n + i] = work[_W_QS * n + i] - work[_W_QR * n + i]
 
 
-@njit(cache=True)
+@compiled
 def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     """Fill ``dy`` (state rates), ``quad_rate`` (ledger rates) and, if asked, ``jac``.
 
@@ -478,7 +489,7 @@ def evaluate(y, u, p, dy, quad_rate, jac, want_jac, lookahead, work):
     return status
 
 
-@njit(cache=True)
+@compiled
 def muscle_pressures(y, p, out):
     """Gauge pressures of all muscles at state y (Pa), into ``out``; returns the supply pressure."""
     n = int(p[L.P_N_UNITS])
@@ -501,7 +512,7 @@ def make_buffers(n_units: int, n_spools: int) -> tuple[np.ndarray, np.ndarray, n
     return np.zeros(N), np.zeros(L.N_QUAD), np.zeros((N, N)), np.zeros(work_size(n_units))
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates (its pressures): with numba's reference counting (orv_gym/compiled.py)
 def stop_accelerations(y, u, p, out):
     """Unconstrained accelerations of the stop-limited coordinates, into ``out``.
 

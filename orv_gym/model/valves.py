@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ..compiled import compiled
 
 
-@njit(cache=True)
+@compiled
 def orifice_g(dp, dp_tr):
     """sgn(dp) sqrt|dp|, laminar (odd cubic) below dp_tr; C1 at the junction."""
     adp = abs(dp)
@@ -23,7 +23,7 @@ def orifice_g(dp, dp_tr):
     return 0.25 * math.sqrt(dp_tr) * r * (5.0 - r * r)
 
 
-@njit(cache=True)
+@compiled
 def orifice_g_slope(dp, dp_tr):
     """dg/d(dp)."""
     adp = abs(dp)
@@ -33,7 +33,7 @@ def orifice_g_slope(dp, dp_tr):
     return 0.25 / math.sqrt(dp_tr) * (5.0 - 3.0 * r * r)
 
 
-@njit(cache=True)
+@compiled
 def clip_opening(z, width):
     """clip(z, 0, width) and its derivative dz."""
     if z <= 0.0:
@@ -43,7 +43,7 @@ def clip_opening(z, width):
     return z, 1.0
 
 
-@njit(cache=True)
+@compiled
 def orv_port_openings(spool, port_index, width):
     """(supply opening, d/ds, reservoir opening, d/ds) of ORV port ``port_index`` (0-based).
 
@@ -56,7 +56,7 @@ def orv_port_openings(spool, port_index, width):
     return supply, dsupply, vent, -dvent
 
 
-@njit(cache=True)
+@compiled
 def mvs_openings(spool, width):
     """(supply opening, d/ds, reservoir opening, d/ds) of a critically lapped MVS valve."""
     supply, dsupply = clip_opening(spool, width)
@@ -64,7 +64,7 @@ def mvs_openings(spool, width):
     return supply, dsupply, vent, -dvent
 
 
-@njit(cache=True)
+@compiled
 def crossflow_opening(open_i, open_j, rule):
     """Opening that connects two ports open to the same chamber (rule 1 max, 2 min, 3 series, 0 none).
 
@@ -88,7 +88,7 @@ def crossflow_opening(open_i, open_j, rule):
     return open_j, 0.0, 1.0
 
 
-@njit(cache=True)
+@compiled
 def gallery_pressure(source_conductance, source_pressure, conductances, pressures, count, dp_tr):
     """Pressure of a valve gallery (one chamber) fed from ``source_pressure`` through one orifice.
 
@@ -131,7 +131,7 @@ def gallery_pressure(source_conductance, source_pressure, conductances, pressure
     return x
 
 
-@njit(cache=True)
+@compiled
 def spool_acceleration(spool, velocity, hysteresis, command_v, wv, dv, kv_pct, x_max, f_hs):
     """x'' from (1/w^2) x'' + (2 D / w) x' + x + f_hs x_max h = K_v u x_max / 100.
 
@@ -146,7 +146,7 @@ def spool_acceleration(spool, velocity, hysteresis, command_v, wv, dv, kv_pct, x
 TANH_SATURATION = 20.0
 
 
-@njit(cache=True)
+@compiled
 def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
     """What stands for sgn(x') in the spool equation, and its derivative in x'.
 
@@ -162,13 +162,13 @@ def hysteresis_sign(velocity, hysteresis, dahl, velocity_scale):
     return t, (1.0 - t * t) / velocity_scale
 
 
-@njit(cache=True)
+@compiled
 def dahl_rate(velocity, hysteresis, travel):
     """Dahl model dh/dt = (x'/delta) (1 - h sgn(x')): h -> sgn(x') after ~delta of travel."""
     return (velocity - abs(velocity) * hysteresis) / travel
 
 
-@njit(cache=True)
+@compiled
 def spool_linear_response(spool, velocity, equilibrium, wv, dv, tau):
     """Exact (spool, velocity) after ``tau`` of x'' = wv^2 (equilibrium - x) - 2 dv wv x'.
 
