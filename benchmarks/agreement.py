@@ -80,8 +80,9 @@ CACHE = Path(__file__).parent / "results" / "random_reference.npz"
 # EVAL_SEEDS were not looked at while tuning (their figures are the ones docs/performance.md states)
 TUNE_SEEDS = "0-7"
 EVAL_SEEDS = "1000-1031"
-# the default, the previous default, and the default with half the largest substep (0.125 ms)
-METHODS_COMPARED = ("exact_spool", "ros2", "exact_spool@8")
+# the default, the previous default, the default with half the largest substep (0.125 ms), and with its
+# error scales doubled (solver_tolerance=2: the accuracy a faster setting costs; not a default)
+METHODS_COMPARED = ("exact_spool", "ros2", "exact_spool@8", "exact_spool~2")
 YARDSTICK_SOLVER = SolverParams(substeps=16, tolerance=0.02)
 YARDSTICK_FACTORS = {"valve_flow_1pct": ("valve.nominal_flow_m3_s", 1.01),
                      "bulk_modulus_1pct": ("muscle.bulk_modulus_pa", 1.01)}
@@ -257,9 +258,19 @@ def distribution(values: list[float]) -> dict:
 
 
 def solver_of(spec: str) -> SolverParams:
-    """``"exact_spool"`` -> SolverParams(method="exact_spool"); ``"exact_spool@8"``: with 8 substeps (h_max 0.125 ms)."""
-    method, _, substeps = spec.partition("@")
-    return SolverParams(method=method, substeps=int(substeps)) if substeps else SolverParams(method=method)
+    """``METHOD[@SUBSTEPS][~TOLERANCE]`` -> SolverParams.
+
+    ``"exact_spool"``: the method at its defaults; ``"exact_spool@8"``: with 8 substeps (h_max 0.125 ms);
+    ``"exact_spool~2"``: with its error scales doubled (the env's ``solver_tolerance=2``).
+    """
+    rest, _, tolerance = spec.partition("~")
+    method, _, substeps = rest.partition("@")
+    kwargs: dict = {"method": method}
+    if substeps:
+        kwargs["substeps"] = int(substeps)
+    if tolerance:
+        kwargs["tolerance"] = float(tolerance)
+    return SolverParams(**kwargs)
 
 
 def method_rows(episodes: list[dict], refs: dict, spec: str) -> list[dict]:

@@ -8,8 +8,9 @@ subprocess, for ``ENV_ID`` in direct mode with a constant action (-0.2)
 action (smooth: the physics is the same in both trees) after ``reset(seed=0)``:
 
 * ``step_unwrapped_us``: ``env.unwrapped.step`` per call;
-* ``kernel_us``: the time inside the compiled step call (``kernel.KERNELS[..].env_step``,
-  or ``kernel.env_step`` in trees before the per-loop entry points) during
+* ``kernel_us``: the time inside the compiled step call (the env's ``_env_step``, or
+  ``kernel.KERNELS[..].env_step`` in trees that look it up at every step, or
+  ``kernel.env_step`` in trees before the per-loop entry points) during
   those steps (a timer around it, its own cost subtracted), call overhead
   (argument unboxing) included;
 * ``python_us`` = step - kernel: action validation, bookkeeping, reward, the info dict;
@@ -79,7 +80,10 @@ def run_unwrapped():
         u.step(a)
     plain = time.perf_counter() - t0
     u.reset(seed=0)
-    if PER_LOOP:
+    OWN = hasattr(u, "_env_step")  # trees whose env looks its compiled step up once, at construction
+    if OWN:
+        u._env_step = timed
+    elif PER_LOOP:
         kernels = K.KERNELS
         K.KERNELS = tuple(k._replace(env_step=timed) if i == CODE else k for i, k in enumerate(kernels))
     else:
@@ -88,7 +92,9 @@ def run_unwrapped():
         for _ in range(STEPS):
             u.step(a)
     finally:
-        if PER_LOOP:
+        if OWN:
+            u._env_step = orig
+        elif PER_LOOP:
             K.KERNELS = kernels
         else:
             K.env_step = orig

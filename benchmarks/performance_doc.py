@@ -35,10 +35,12 @@ PAGE = REPO / "docs" / "performance.md"
 COMMAND = "python benchmarks/performance_doc.py"
 VALVES = ("orv", "mvs")
 
-# the targets the figures are judged against (issue 12's; the files record the ones they were measured for)
+# the targets the figures are judged against (issues 12 and 28; the files record the ones they were measured for)
 ANGLE_TARGET_DEG = 0.01  # smooth commands: largest arm-angle difference at every control instant
 IAE_TARGET_REL = 1e-3  # smooth commands: IAE within 0.1 %
-RANDOM_MEDIAN_TARGET_DEG, RANDOM_MAX_TARGET_DEG = 0.3, 1.0  # random actions: episode max error, median and max
+# random actions: an episode's largest angle error, its median and max over the episodes (issue 28's; issue 12's
+# were 0.3 and 1 deg)
+RANDOM_MEDIAN_TARGET_DEG, RANDOM_MAX_TARGET_DEG = 0.1, 0.3
 RANDOM_EPISODES_TARGET = 32  # unseen random-action episodes per valve
 
 Data = dict[str, Any]
@@ -221,7 +223,9 @@ def accuracy_smooth(data: Data) -> str:
     lines = _table(["loop", "case", "max angle difference", "IAE difference", "same recruitment instants",
                     "substeps / step"], rows)
     variants = [f"`{m}`: `solver_substeps={m.split('@')[1]}`" for m in smooth if "@" in m]
-    others = [f"`{m}` at the same {version.solver_substeps} substeps" for m in smooth if "@" not in m and m != default]
+    variants += [f"`{m}`: `solver_tolerance={m.split('~')[1]}`" for m in smooth if "~" in m]
+    others = [f"`{m}` at the same {version.solver_substeps} substeps" for m in smooth
+              if "@" not in m and "~" not in m and m != default]
     lines += ["", f"(`{default}` is the `{data['env_version']}` default at its {version.solver_substeps} substeps per "
               f"1 ms; " + "; ".join(others + variants) + f". Load average "
               f"{_load_avg(data['machine']['load_average_start'])} at the start, "

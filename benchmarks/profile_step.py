@@ -2,6 +2,7 @@
 
     python benchmarks/profile_step.py            # -> benchmarks/results/profile_step.json
     python benchmarks/profile_step.py --steps 100 --repeats 3
+    python benchmarks/profile_step.py --callgrind --nrt   # the file's callgrind and nrt_comparison sections
 
 For each valve, one direct-mode episode of the ``-v1`` env under uniform
 random actions (``agreement.random_episode``, reset seed 1000) is replayed
@@ -348,13 +349,55 @@ def callgrind_section(steps: int) -> dict:
     return out
 
 
+def loop_only(steps: int, repeats: int) -> dict:
+    """Section (1) alone, for each valve: the timed compiled loop and a hash of the final state."""
+    import hashlib
+
+    out = {}
+    for valve in ("orv", "mvs"):
+        ep = random_episode(valve, 1000, steps=steps)
+        integ = integrator_for(ep["packed"])
+        y, substeps = replay(ep, X.advance_exact_spool, integ)
+        best = Counter(None).measure(f"{valve}/loop", lambda ep=ep, integ=integ: replay(ep, X.advance_exact_spool, integ),
+                                     repeats)
+        out[valve] = {"loop_us_per_control_step": round(1e6 * best / len(ep["commands"]), 2), "substeps": substeps,
+                      "final_state_sha256": hashlib.sha256(y.tobytes()).hexdigest()}
+    return out
+
+
+def nrt_section(steps: int, repeats: int) -> dict:
+    """The timed loop compiled with numba's reference counting (``ORV_GYM_NUMBA_NRT=1``, orv_gym/compiled.py)
+    against the default (without), each in a fresh process on its own numba cache: the same state bit for bit?"""
+    runs = {}
+    for label, nrt in (("without_nrt", "0"), ("with_nrt", "1"), ("without_nrt_again", "0")):
+        with tempfile.TemporaryDirectory(prefix="orv_gym_nrt_") as cache:
+            env = {**os.environ, "ORV_GYM_NUMBA_NRT": nrt, "NUMBA_CACHE_DIR": cache}
+            cmd = [sys.executable, __file__, "--steps", str(steps), "--repeats", str(repeats), "--loop-only"]
+            done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+            runs[label] = json.loads(done.stdout.strip().splitlines()[-1])
+    out: dict = {"runs": runs}
+    for valve in ("orv", "mvs"):
+        without = min(runs[k][valve]["loop_us_per_control_step"] for k in ("without_nrt", "without_nrt_again"))
+        with_nrt = runs["with_nrt"][valve]["loop_us_per_control_step"]
+        out[valve] = {"us_per_control_step_with_nrt": with_nrt, "us_per_control_step_without_nrt": without,
+                      "time_saved_fraction": round(1.0 - without / with_nrt, 3),
+                      "same_final_state": len({r[valve]["final_state_sha256"] for r in runs.values()}) == 1}
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=300, help="control steps of the episode per valve")
     ap.add_argument("--repeats", type=int, default=5, help="timed repeats (the minimum is kept)")
     ap.add_argument("--callgrind", action="store_true", help="also count instructions under valgrind's callgrind")
+    ap.add_argument("--nrt", action="store_true",
+                    help="also time the loop compiled with numba's reference counting (fresh processes and caches)")
     ap.add_argument("--inside-callgrind", default=None, help=argparse.SUPPRESS)  # the run under valgrind
+    ap.add_argument("--loop-only", action="store_true", help=argparse.SUPPRESS)  # a child of --nrt
     args = ap.parse_args(argv)
+    if args.loop_only:
+        print(json.dumps(loop_only(args.steps, args.repeats)))
+        return
     if args.inside_callgrind:
         counter = Counter(args.inside_callgrind)
         print(json.dumps({valve: profile_valve(valve, args.steps, 1, counter) for valve in ("orv", "mvs")}))
@@ -374,6 +417,9 @@ def main(argv=None) -> None:
     if args.callgrind:
         data["callgrind"] = callgrind_section(args.steps)
         print("callgrind", data["callgrind"], flush=True)
+    if args.nrt:
+        data["nrt_comparison"] = nrt_section(args.steps, args.repeats)
+        print("nrt", {v: data["nrt_comparison"][v] for v in ("orv", "mvs")}, flush=True)
     data["load_average_end"] = load_average()
     write_json(OUT, data)
 

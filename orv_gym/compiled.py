@@ -12,9 +12,14 @@ bit for bit (``tests/test_step_numerics.py``) for less time per substep
 
 A function compiled this way cannot allocate an array (numba refuses to
 compile it), and numba compiles the callees of such a function the same way:
-code in the step keeps its scratch in the buffers it is given. The compiled
-functions that allocate (``model.system.stop_accelerations``, the reference
-solver's) use plain ``njit``.
+code in the step keeps its scratch in the buffers it is given. Two kinds of
+compiled function use plain ``njit`` instead: those that allocate
+(``model.system.stop_accelerations``, the reference solver's), and those that
+return an array view (``integrate.rosenbrock.stage_views``,
+``envs.kernel._field``), which numba would box wrongly for a caller in Python
+without the counts; these are ``inline="always"``, so in the step they are
+part of their caller and count nothing either (``tests/test_step_numerics.py``
+calls one from Python).
 
 ``ORV_GYM_NUMBA_NRT=1`` in the environment compiles with reference counting,
 for the comparison. numba's cache does not record the setting: give such a

@@ -127,5 +127,22 @@ def test_simulate_arm_runs_are_bit_identical_to_the_recorded_ones(reference):
         assert np.array_equal(value, reference[name]), name
 
 
+def test_compiled_views_called_from_python_are_views_of_their_array():
+    """The step's view-returning helpers keep numba's reference counting (orv_gym/compiled.py): from Python
+    too they return views into the array they were given, not copies of the wrong part of it."""
+    from orv_gym.integrate.rosenbrock import stage_views
+    from orv_gym.model import layout as L
+
+    ws = np.arange(200.0)
+    n = 10
+    views = stage_views(ws, n)
+    starts = [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 5 * n + L.N_QUAD]
+    sizes = [n] * 5 + [L.N_QUAD] * 2
+    for view, start, size in zip(views, starts, sizes, strict=True):
+        assert np.shares_memory(view, ws) and np.array_equal(view, ws[start:start + size])
+    views[1][0] = -1.0
+    assert ws[n] == -1.0
+
+
 if __name__ == "__main__" and "--record" in sys.argv:
     record()

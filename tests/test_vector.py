@@ -248,14 +248,14 @@ def test_kernel_choice_by_batch_size_and_measurement():
     for venv in (small, large, forced):
         venv.reset(seed=0)
     used = []
-    for _ in range(2 * PROBE_CALLS):
+    for _ in range(2 * (PROBE_CALLS + 1)):  # one untimed call of each kernel, then PROBE_CALLS timed ones each
         zero = np.zeros(large.action_space.shape, np.float32)
         r_large, r_forced = large.step(zero), forced.step(zero)
         small.step(np.zeros(small.action_space.shape, np.float32))
         used.append(large.uses_parallel)
         assert np.array_equal(r_large[0], r_forced[0])  # whichever kernel: the same results
     assert not small.uses_parallel and not forced.uses_parallel
-    assert used[:-1] == [k % 2 == 1 for k in range(2 * PROBE_CALLS - 1)]  # the probe alternates
+    assert used[:-1] == [k % 2 == 1 for k in range(2 * PROBE_CALLS + 1)]  # the probe alternates
 
 
 def test_sub_env_buffers_are_rows_of_the_stack():

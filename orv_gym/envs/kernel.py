@@ -15,6 +15,8 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
+from numba import njit
+
 from ..compiled import compiled
 from ..controller import C_KTH, C_SKIP_FROM, C_SKIP_UNIT, C_U_MAX, C_U_MIN, baseline_command, required_pressure
 from ..integrate.fast import METHODS, advance_method
@@ -149,7 +151,9 @@ def scale_action(action, mode, cp, residual_scale, kth_min, action_v):
     return kth
 
 
-@compiled(inline="always")  # one slice: inlined, not compiled once per field index (a literal)
+# one slice: inlined, not compiled once per field index (a literal); it returns a view, so it keeps numba's
+# reference counting for a call from Python (orv_gym/compiled.py)
+@njit(cache=True, inline="always")
 def _field(F, C, k):
     """Field k of the per-env block F (1-D view)."""
     return F[int(C[C_FIELDS + k]):int(C[C_FIELDS + k + 1])]

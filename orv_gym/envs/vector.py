@@ -31,7 +31,9 @@ from .orv_arm import ORVArmEnv
 # Batches below PARALLEL_MIN_ENVS sub-envs always use the serial kernel
 # (K.step_batch); from it on (parallel=None, the default) the env measures:
 # every PROBE_PERIOD steps it times PROBE_CALLS steps with each kernel,
-# alternating, and uses the faster one until the next probe. The parallel
+# alternating (after one untimed call of each), and uses the one faster per
+# stepped sub-env until the next probe (per sub-env: when all episodes have
+# one length, the probe's first call can be the step that autoresets all). The parallel
 # kernel (K.step_batch_parallel: the serial kernel on one block of rows per
 # core, in threads that release the GIL) pays only if the cores are free: on a
 # loaded machine a thread that waits for a core stalls every call.
@@ -130,6 +132,7 @@ class MuscleArmVectorEnv(VectorEnv):
         self.uses_parallel = bool(parallel)
         self._calls = 0
         self._probe_s = [0.0, 0.0]
+        self._probe_rows = [0, 0]
         # every sub-env's run-time arrays live in one block: stack the blocks, rebind the sub-envs to the rows
         self._F = np.stack([env.buffers.block for env in self.envs])
         self._last_obs = np.zeros_like(self._obs)
@@ -257,7 +260,8 @@ class MuscleArmVectorEnv(VectorEnv):
         self._last_obs[kept] = self._obs[kept]
         self._obs[not_finite] = self._last_obs[not_finite]  # the state is not finite: repeat the last observation
         track, energy, failure = self._reward_weights()
-        rewards = -(track * sig[:, K.SIG_STEP_IAE] + energy * sig[:, K.SIG_E_SUPPLY])
+        with np.errstate(all="ignore"):  # a non-finite state's signals: the single env's Python floats do not warn
+            rewards = -(track * sig[:, K.SIG_STEP_IAE] + energy * sig[:, K.SIG_E_SUPPLY])
         rewards[terminated] -= failure[terminated]
         bad = ~np.isfinite(rewards)
         rewards[bad] = -failure[bad]
@@ -289,17 +293,24 @@ class MuscleArmVectorEnv(VectorEnv):
             return
         c = self._calls % PROBE_PERIOD
         self._calls += 1
-        if c >= 2 * PROBE_CALLS:
+        if c >= 2 * (PROBE_CALLS + 1):
             step_batch(*args, parallel=self.uses_parallel)
             return
         par = c % 2 == 1
         t0 = time.perf_counter()
         step_batch(*args, parallel=par)
-        self._probe_s[par] += time.perf_counter() - t0
+        if c >= 2:  # the first call of each kernel is not timed: it may start the thread pool
+            self._probe_s[par] += time.perf_counter() - t0
+            self._probe_rows[par] += int(np.count_nonzero(active))
         self.uses_parallel = par
-        if c == 2 * PROBE_CALLS - 1:
-            self.uses_parallel = self._probe_s[1] < self._probe_s[0]
+        if c == 2 * PROBE_CALLS + 1:
+            serial_s, parallel_s = self._probe_s
+            serial_rows, parallel_rows = self._probe_rows
+            if serial_rows and parallel_rows:
+                # per stepped row: a call that steps few rows (the sub-envs' autoresets) is cheap either way
+                self.uses_parallel = parallel_s / parallel_rows < serial_s / serial_rows
             self._probe_s = [0.0, 0.0]
+            self._probe_rows = [0, 0]
 
     def _batched_info(self, active: np.ndarray) -> dict[str, Any]:
         """The single env's step info for every active sub-env, as Gymnasium batches it (with _key masks).

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 from ..compiled import compiled
 from ..model import layout as L
 from ..model.system import N_LEDGER_ROWS
@@ -250,7 +252,9 @@ def accept_substep(y, quad, k1, k2, g0, g1, work, o_lj, h, p, sp, i_s, ns_given,
     return max(status, substep_status)
 
 
-@compiled
+# returns views: with numba's reference counting (called from Python it must box them as views), and
+# inlined into the step's compiled callers, which count nothing (orv_gym/compiled.py)
+@njit(cache=True, inline="always")
 def stage_views(ws, N):
     """The stage scratch at the workspace's head: f0, k1, k2, ystage, tmp (N each), g0, g1 (ledger rates)."""
     q = L.N_QUAD
