@@ -66,9 +66,7 @@ from agents.baseline import BaselinePolicy  # noqa: E402
 from orv_gym.envs.info import task_from_info  # noqa: E402
 from orv_gym.integrate.fast import FastIntegrator  # noqa: E402
 from orv_gym.model import layout as L  # noqa: E402
-from orv_gym.model.initial import initial_state  # noqa: E402
-from orv_gym.params import SolverParams, preset  # noqa: E402
-from orv_gym.simulation import ArmTask  # noqa: E402
+from orv_gym.params import SolverParams  # noqa: E402
 
 # step cost / Pendulum-v1 step cost (issue 28; issue 12's were 6x and 2x for the two direct-mode ones)
 TARGETS = {"direct_random": 4.0, "direct_baseline_actions": 1.5, "residual_random": 2.0, "threshold_random": 2.0}
@@ -169,6 +167,9 @@ class Workload:
         episodes = []
         for seed, actions in zip(self.seeds, self.actions):
             _, info = env.reset(seed=seed)
+            base = env.unwrapped
+            # the episode's own plant and initial state (the version's preset and rise placement, as drawn)
+            packed, y0 = base._p_plant.copy(), base._y.copy()
             commands = []
             for a in actions:
                 _, _, terminated, truncated, step_info = env.step(a)
@@ -177,7 +178,7 @@ class Workload:
                 if terminated or truncated:
                     break
             episodes.append({
-                "task": task_from_info(info),
+                "task": task_from_info(info), "packed": packed, "y0": y0,
                 "commands": np.ascontiguousarray(commands, dtype=np.float64),
                 "final_state": env.unwrapped._y.copy(),
                 "terminated": bool(terminated),
@@ -205,16 +206,9 @@ def summarize(runs: list[dict]) -> dict:
 
 
 def plant_replay(valve: str, episodes: list[dict], repeats: int, method: str = SolverParams.method) -> dict:
-    """FastIntegrator.advance over the recorded commands (same plant, initial state and solver settings)."""
+    """FastIntegrator.advance over the recorded commands from the episode's own plant and initial state (its env's)."""
     sp = SolverParams(method=method)
-    nominal = preset("default", valve_type=valve)
-    prepared = []
-    for ep in episodes:
-        t = ep["task"]
-        task = ArmTask(rise_deg=t["dtheta_deg"], tip_mass_kg=t["mass_kg"], period_s=t["period_s"], hold_s=t["hold_s"])
-        plant = task.apply(nominal)
-        y0, _ = initial_state(plant, task.initial_angle_rad)
-        prepared.append((L.pack_params(plant), y0, ep["commands"], ep["final_state"]))
+    prepared = [(ep["packed"], ep["y0"], ep["commands"], ep["final_state"]) for ep in episodes]
 
     def once():
         total = steps = substeps = 0

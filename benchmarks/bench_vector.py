@@ -627,8 +627,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small n, to check the script")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output (default %(default)s)")
     ap.add_argument("--sections", nargs="+", choices=("threshold", "env", "sb3"), default=["threshold", "env", "sb3"])
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="interleaved repeats of the env section's workloads (default: the settings'; more: less "
+                         "noise from a shared machine)")
     args = ap.parse_args(argv)
     settings = dict(SETTINGS["quick" if args.quick else "full"])
+    if args.repeats is not None:
+        settings["repeats"] = args.repeats
     started = time.perf_counter()
 
     res: dict = {"settings": {"quick": args.quick, **settings, "ns": list(NS), "cases": CASES,

@@ -42,6 +42,8 @@ IAE_TARGET_REL = 1e-3  # smooth commands: IAE within 0.1 %
 # were 0.3 and 1 deg)
 RANDOM_MEDIAN_TARGET_DEG, RANDOM_MAX_TARGET_DEG = 0.1, 0.3
 RANDOM_EPISODES_TARGET = 32  # unseen random-action episodes per valve
+# cold start (issue 28): a new worker on a filled cache, the first process from an empty one, the compile step
+COLD_WORKER_TARGET_S, COLD_FIRST_TARGET_S, COLD_COMPILE_TARGET_S = 2.0, 10.0, 30.0
 
 Data = dict[str, Any]
 
@@ -266,6 +268,36 @@ def cold_start(data: Data) -> str:
     lines.append(f"Functions compiled: {cold['n_compiled_functions']} in the first process, "
                  f"{warm['n_compiled_functions']} in the second, {after['n_compiled_functions']} after the compile "
                  f"step.")
+    before = data.get("before")
+    if before and "cold" in before and "precompile" in before:
+        lines.append(f"CPU seconds, this code against the `--before` tree (`{before.get('root', '?')}`) in the same "
+                     f"run: the first process {cold['process_cpu_s']:.1f} s against "
+                     f"{before['cold']['process_cpu_s']:.1f} s, the compile step {data['precompile']['cpu_s']:.1f} s "
+                     f"against {before['precompile']['cpu_s']:.1f} s.")
+    checks = [("a new worker on a filled cache", warm["process_wall_s"], COLD_WORKER_TARGET_S),
+              ("the first process from an empty cache, in CPU time", cold["process_cpu_s"], COLD_FIRST_TARGET_S),
+              ("the install's compile step, in CPU time", data["precompile"]["cpu_s"], COLD_COMPILE_TARGET_S)]
+    lines.append("Against the targets for an idle 2-core machine: " + "; ".join(
+        f"{what} within {target:g} s — {_met(value <= target)} ({value:.1f} s)" for what, value, target in checks)
+        + ".")
+    return "\n".join(lines)
+
+
+def nrt(data: Data) -> str:
+    """profile_step.json's nrt_comparison: the loop with and without numba's reference counting."""
+    c = data["nrt_comparison"]
+    rows = [[v.upper(), f"{c[v]['us_per_control_step_with_nrt']:.1f} us", f"{c[v]['us_per_control_step_without_nrt']:.1f} us",
+             f"{100 * c[v]['time_saved_fraction']:.0f} %", "yes" if c[v]["same_final_state"] else "**no**"]
+            for v in VALVES]
+    lines = ["`python benchmarks/profile_step.py --nrt` → `benchmarks/results/profile_step.json` (`nrt_comparison`: "
+             "the compiled loop of section 1, timed in fresh processes on their own numba caches, with the counts "
+             "once and without them twice, the faster kept; load average "
+             f"{_load_avg(data.get('load_average_start'))} at the start):", ""]
+    lines += _table(["valve", "control step with the counts", "without", "time saved", "same final state"], rows)
+    cg = data.get("callgrind", {})
+    if all(v in cg for v in VALVES):
+        lines += ["", "Instructions per try of a substep now (callgrind): " + ", ".join(
+            f"{v.upper()} {cg[v]['instructions_per_try']:,}" for v in VALVES) + "."]
     return "\n".join(lines)
 
 
@@ -383,6 +415,11 @@ def batched(data: Data) -> str:
     lines += [f"* {v}" for v in data.get("verdicts", [])]
     if data.get("verdict_notes"):
         lines += [""] + [f"* {v}" for v in data["verdict_notes"]]
+    rows = [r for r in data.get("threshold", {}).get("rows", []) if r["num_envs"] == target["num_envs"]]
+    if rows:
+        lines += ["", "The `threshold` section at N = {}: ".format(target["num_envs"]) + "; ".join(
+            f"{r['case']}: the parallel kernel {r['parallel_over_serial']:.2f}x the serial one "
+            f"({r['parallel_env_steps_per_s']:,.0f} env-steps/s)" for r in rows) + "."]
     return "\n".join(lines)
 
 
@@ -398,6 +435,7 @@ BLOCKS: dict[str, tuple[Callable[[Data], str], str]] = {
     "one-simulation": (one_simulation, "bench_sim.json"),
     "python-side": (python_side, "bench_overhead.json"),
     "batched": (batched, "bench_vector.json"),
+    "nrt": (nrt, "profile_step.json"),
 }
 
 

@@ -2,9 +2,9 @@
 
     python -m orv_gym.precompile          # or: orv-precompile
 
-A new process then loads every compiled kernel from the cache (about 3 s to
-the first env step, ``benchmarks/bench_coldstart.py``) instead of compiling
-it (tens of seconds on a 2-core machine). The cache is numba's own
+A new process then loads every compiled kernel from the cache (about 1 s to
+the first env step on an idle machine, ``benchmarks/bench_coldstart.py``)
+instead of compiling it (about 30 s of one core). The cache is numba's own
 (``__pycache__`` beside the sources, or ``NUMBA_CACHE_DIR``), built here from
 the project's files for this machine's CPU: numba keys each entry by CPU name
 and features, so a cache copied to another CPU is never loaded there (numba
