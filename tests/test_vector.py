@@ -36,6 +36,23 @@ def _separate_rollout(env_id, n, seed, actions, **kwargs):
     return obs0, out
 
 
+def _matching_steps(venv, env_id, seed, actions, kwargs):
+    """Step ``venv`` (reset with ``seed``) through ``actions`` beside separate envs on the same seeds; at every step
+    its observations, rewards, flags and every info entry equal theirs. Yields (terminated, truncated)."""
+    obs, _ = venv.reset(seed=seed)
+    obs0, expected = _separate_rollout(env_id, venv.num_envs, seed, actions, **kwargs)
+    assert np.array_equal(obs, obs0)
+    for k, a in enumerate(actions):
+        obs, rew, term, trunc, info = venv.step(a)
+        for i, (o, r, te, tr, inf) in enumerate(expected[k]):
+            assert np.array_equal(obs[i], o), (k, i)
+            assert rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
+            for key, value in inf.items():  # every info entry (a reset's where the sub-env was reset)
+                assert info[f"_{key}"][i], (k, i, key)
+                assert_same(info[key][i], value, f"step {k}, env {i}: {key}")
+        yield term, trunc
+
+
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("mode", ["direct", "residual", "threshold"])
 @pytest.mark.parametrize("units", [2, 3])
@@ -49,20 +66,8 @@ def test_batched_equals_separate_envs_bit_for_bit(env_id, mode, units):
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     rng = np.random.default_rng(1)
     actions = (0.2 * rng.uniform(-1, 1, (steps,) + venv.action_space.shape)).astype(np.float32)
-    obs, _ = venv.reset(seed=11)
-    obs0, expected = _separate_rollout(env_id, n, 11, actions, **kwargs)
-    assert np.array_equal(obs, obs0)
-    ends = 0
-    for k in range(steps):
-        obs, rew, term, trunc, info = venv.step(actions[k])
-        for i in range(n):
-            o, r, te, tr, inf = expected[k][i]
-            assert np.array_equal(obs[i], o), (k, i)
-            assert rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
-            for key, value in inf.items():  # every info entry (a reset's where the sub-env was reset)
-                assert info[f"_{key}"][i], (k, i, key)
-                assert_same(info[key][i], value, f"step {k}, env {i}: {key}")
-            ends += te or tr
+    steps_seen = _matching_steps(venv, env_id, 11, actions, kwargs)
+    ends = sum(int(np.count_nonzero(term | trunc)) for term, trunc in steps_seen)
     assert ends >= n  # several episodes, so autoresets were exercised
 
 
@@ -74,16 +79,8 @@ def test_batched_terminations_equal_separate_envs(env_id):
     venv = gym.make_vec(env_id, num_envs=n, **kwargs)
     actions = np.zeros((steps, n) + venv.single_action_space.shape, np.float32)
     actions[:, ::2] = -1.0  # sub-envs 0 and 2 vent and fall out of the muscle window
-    obs, _ = venv.reset(seed=3)
-    obs0, expected = _separate_rollout(env_id, n, 3, actions, **kwargs)
-    assert np.array_equal(obs, obs0)
     terminations = 0
-    for k in range(steps):
-        obs, rew, term, trunc, info = venv.step(actions[k])
-        for i in range(n):
-            o, r, te, tr, inf = expected[k][i]
-            assert np.array_equal(obs[i], o) and rew[i] == r and term[i] == te and trunc[i] == tr, (k, i)
-            assert info["status_code"][i] == inf["status_code"], (k, i)
+    for term, _ in _matching_steps(venv, env_id, 3, actions, kwargs):
         terminations += int(term.sum())
         assert not term[1::2].any()
     assert terminations >= 2
