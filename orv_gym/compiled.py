@@ -5,9 +5,8 @@ compiled function allocates are freed when the last view of them goes. Each
 view it makes and each array it hands to a callee that is not inlined then
 costs an atomic increment and decrement, out of line. The step allocates
 nothing (its buffers come from the env, ``envs/buffers.py``), so there the
-counts are pure cost: in the exact-spool loop they were the largest single
-item of a substep's time, and compiling without them gives the same numbers
-bit for bit (``tests/test_step_numerics.py``) for less time per substep
+counts are pure cost: compiling without them gives the same numbers bit for
+bit (``tests/test_step_numerics.py``) for less time per control step
 (``benchmarks/profile_step.py --nrt`` measures both; docs/performance.md).
 
 A function compiled this way cannot allocate an array (numba refuses to
